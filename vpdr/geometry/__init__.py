@@ -1,0 +1,67 @@
+"""Geometry helpers shared by every stage.
+
+Conventions (used everywhere in vpdr):
+
+- A camera pose ``g = (R, T)`` maps **world to camera**: ``p_cam = R @ p_world + T``
+  (column vectors). The camera centre is ``C = -R^T T``.
+- Camera axes are OpenCV's: x right, y down, z forward. Depth is the z coordinate in the
+  camera frame ("z-depth"), not the distance along the ray.
+- Pixel coordinates follow OpenCV: the centre of pixel (column u, row v) is at ``(u, v)``.
+  COLMAP and Open3D's ``create_rays_pinhole`` / ``VoxelBlockGrid.integrate`` put pixel centres at
+  ``+0.5``; convert with :func:`vpdr.geometry.camera.colmap_to_opencv_intrinsics`.
+- Similarity transforms ``(s, R, t)`` map ``x -> s R x + t``.
+- Units are whatever the data carries: metres for ground truth and RGBD tracking, arbitrary
+  "SfM units" for COLMAP reconstructions (see the store's ``units`` attribute).
+
+Functions accept NumPy arrays or torch tensors with arbitrary leading batch dimensions
+unless their docstring says otherwise.
+"""
+
+from vpdr.geometry.align import align_poses_sim3, umeyama
+from vpdr.geometry.camera import (
+    colmap_to_opencv_intrinsics,
+    crop_intrinsics,
+    depth_to_points,
+    intrinsics_matrix,
+    opencv_to_colmap_intrinsics,
+    project,
+    scale_intrinsics,
+)
+from vpdr.geometry.rotation import (
+    geodesic_angle,
+    random_rotation,
+    rotation_6d_to_matrix,
+    so3_exp,
+    so3_log,
+)
+from vpdr.geometry.transform import (
+    camera_centre,
+    compose_poses,
+    invert_pose,
+    look_at,
+    relative_pose,
+    transform_points,
+)
+
+__all__ = [
+    "align_poses_sim3",
+    "camera_centre",
+    "colmap_to_opencv_intrinsics",
+    "compose_poses",
+    "crop_intrinsics",
+    "depth_to_points",
+    "geodesic_angle",
+    "intrinsics_matrix",
+    "invert_pose",
+    "look_at",
+    "opencv_to_colmap_intrinsics",
+    "project",
+    "random_rotation",
+    "relative_pose",
+    "rotation_6d_to_matrix",
+    "scale_intrinsics",
+    "so3_exp",
+    "so3_log",
+    "transform_points",
+    "umeyama",
+]

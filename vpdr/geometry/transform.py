@@ -79,7 +79,7 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)):
     up = np.broadcast_to(np.asarray(up, dtype=np.float64), eye.shape)
     z = target - eye
     z = z / np.linalg.norm(z, axis=-1, keepdims=True)
-    x = np.cross(z, -up)
+    x = np.cross(z, up)  # right = forward x up
     nx = np.linalg.norm(x, axis=-1, keepdims=True)
     if np.any(nx < 1e-9):
         raise ValueError("look_at: viewing direction is parallel to 'up'")

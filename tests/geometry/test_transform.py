@@ -1,0 +1,55 @@
+import numpy as np
+import torch
+
+from vpdr.geometry import (
+    camera_centre,
+    compose_poses,
+    invert_pose,
+    look_at,
+    random_rotation,
+    relative_pose,
+    transform_points,
+)
+
+
+def test_invert_compose_identity(rng):
+    R, T = random_rotation(rng, 5), rng.normal(size=(5, 3))
+    Ri, Ti = invert_pose(R, T)
+    R0, T0 = compose_poses(R, T, Ri, Ti)
+    np.testing.assert_allclose(R0, np.broadcast_to(np.eye(3), (5, 3, 3)), atol=1e-12)
+    np.testing.assert_allclose(T0, 0, atol=1e-12)
+
+
+def test_camera_centre_maps_to_origin(rng):
+    R, T = random_rotation(rng, 4), rng.normal(size=(4, 3))
+    C = camera_centre(R, T)
+    np.testing.assert_allclose(transform_points(R, T, C[:, None, :])[:, 0], 0, atol=1e-12)
+
+
+def test_relative_pose_is_invariant_to_gauge(rng):
+    """The paper's eq. 1: g_u g_t^-1 = (g_u h)(g_t h)^-1 for any h in SE(3)."""
+    R, T = random_rotation(rng, 2), rng.normal(size=(2, 3))
+    Rh, Th = random_rotation(rng), rng.normal(size=3)
+    R2, T2 = compose_poses(R, T, Rh, Th)  # g h
+    a = relative_pose(R[0], T[0], R[1], T[1])
+    b = relative_pose(R2[0], T2[0], R2[1], T2[1])
+    np.testing.assert_allclose(a[0], b[0], atol=1e-12)
+    np.testing.assert_allclose(a[1], b[1], atol=1e-12)
+
+
+def test_torch_and_numpy_agree(rng):
+    R, T = random_rotation(rng, 3), rng.normal(size=(3, 3))
+    X = rng.normal(size=(3, 7, 3))
+    np.testing.assert_allclose(
+        transform_points(torch.from_numpy(R), torch.from_numpy(T), torch.from_numpy(X)).numpy(),
+        transform_points(R, T, X), atol=1e-12)
+
+
+def test_look_at_points_the_optical_axis_at_the_target():
+    R, T = look_at(np.array([3.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.0]))
+    p = transform_points(R, T, np.zeros((1, 3)))[0]
+    assert abs(p[0]) < 1e-12 and abs(p[1]) < 1e-12 and p[2] > 0
+    # world up (z) appears upwards in the image (negative camera y)
+    up = transform_points(R, T, np.array([[0.0, 0.0, 1.0]]))[0] - p
+    assert up[1] < 0
+    np.testing.assert_allclose(camera_centre(R, T), [3.0, 0.0, 1.0], atol=1e-12)

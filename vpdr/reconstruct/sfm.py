@@ -1,0 +1,549 @@
+"""Structure from motion for one RGB sequence with COLMAP (pycolmap 4.2.1, CPU).
+
+Pipeline: SIFT with one camera for the whole sequence (``CameraMode.SINGLE``; known intrinsics are
+fixed, else COLMAP estimates them), matching suited to walk-around videos (a sequential window with
+quadratic overlap plus loop-closing pairs between the first and last frames of the circle, or
+exhaustive for short sequences), then COLMAP's global (GLOMAP) or incremental mapper. When COLMAP
+returns several models the largest is kept and the others' sizes are recorded.
+
+COLMAP runs in a child process (``python -m vpdr.reconstruct.sfm JOB.json``): some of its failures
+are process aborts (SIGABRT) rather than exceptions, and they must become a failed sequence with a
+reason, not a dead workflow. COLMAP's own log (glog) goes to ``log_path``.
+
+Never enable loop detection, vocabulary-tree matching or the ONNX feature types here: on these
+machines they abort the process (they download files at run time).
+
+Conventions: poses are world-to-camera, OpenCV axes; ``K`` uses OpenCV pixel centres (COLMAP's
++0.5 is converted at the boundary); translations are in arbitrary "SfM units".
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vpdr.config import from_dict, to_dict
+from vpdr.geometry.camera import colmap_to_opencv_intrinsics, opencv_to_colmap_intrinsics
+from vpdr.geometry.transform import camera_centre
+from vpdr.io.sequence import list_frames
+
+log = logging.getLogger(__name__)
+
+MAPPERS = ("global", "incremental")
+MATCHINGS = ("auto", "sequential", "exhaustive")
+CAMERA_MODELS = ("SIMPLE_RADIAL", "PINHOLE", "SIMPLE_PINHOLE", "RADIAL")
+
+
+@dataclass
+class SfMConfig:
+    """Options of :func:`run_sfm`."""
+
+    # Camera model COLMAP estimates when no intrinsics are given (with known K it is always a fixed
+    # PINHOLE). SIMPLE_RADIAL's k1 is reported in SfMResult.camera_params but not in K.
+    camera_model: str = "PINHOLE"
+    # Refine known intrinsics in bundle adjustment (False: keep the calibration fixed).
+    refine_known_intrinsics: bool = False
+    # "auto": exhaustive below `exhaustive_below` frames, else sequential + loop closure.
+    matching: str = "auto"
+    exhaustive_below: int = 30
+    # Sequential window: each frame is matched with the next `overlap` frames, and with frames
+    # 2^k ahead (k = 0.. log2(overlap)) when quadratic_overlap (COLMAP's scheme).
+    overlap: int = 10
+    quadratic_overlap: bool = True
+    # Loop-closing pairs: the first `loop_overlap` frames against the last `loop_overlap` (a
+    # walk-around video ends where it started). Pairs that do not overlap just fail verification.
+    loop_closure: bool = True
+    loop_overlap: int = 5
+    # SIFT
+    max_num_features: int = 8192
+    max_image_size: int = -1  # -1: full working resolution
+    # Mapper: "global" (GLOMAP) or "incremental". Global by measurement on templeSR (real photos,
+    # 22.5 deg apart): see notes in run_sfm's docstring.
+    mapper: str = "global"
+    # Incremental mapper options relaxed for sparse rings (COLMAP defaults: 30, 0.25, True).
+    abs_pose_min_num_inliers: int = 15
+    abs_pose_min_inlier_ratio: float = 0.1
+    ignore_two_view_tracks: bool = False
+    # Two-view verification: minimum inliers for an image pair to count.
+    min_num_inliers: int = 15
+    # Reproducibility: COLMAP's PRNG seed and its thread count (reaches every num_threads).
+    seed: int = 0
+    threads: int = 1
+    # Child-process wall-clock limit.
+    timeout_s: float = 3600.0
+    # Failure checks (no ground truth needed): the sequence is reported "failed" when fewer than
+    # this fraction of frames registered, when the camera path jumps (largest / median consecutive
+    # camera step per frame of source index, good models 1.0-1.13, garbage >= 1.7 on the synthetic
+    # car), or when there are too few 3D points per registered image (good >= 21, garbage <= 8.3).
+    min_registered_fraction: float = 0.5
+    max_step_ratio: float = 1.5
+    min_points_per_image: float = 15.0
+
+
+@dataclass
+class SfMResult:
+    """Cameras and sparse points of one sequence (all N input frames, in input order).
+
+    Attributes:
+        image_names: (N,) file names of the input frames, sorted.
+        R: (N, 3, 3) world-to-camera rotations; NaN for unregistered frames.
+        T: (N, 3) world-to-camera translations (SfM units); NaN for unregistered frames.
+        registered: (N,) bool.
+        K: (3, 3) intrinsics, OpenCV pixel centres (the fixed input K, or COLMAP's estimate);
+            NaN if nothing registered.
+        camera_model: COLMAP camera model name; camera_params: its parameters (COLMAP's +0.5
+            pixel-centre convention), e.g. SIMPLE_RADIAL (f, cx, cy, k).
+        points3D: (P, 3) float64 sparse points (SfM units); points3D_rgb: (P, 3) uint8.
+        n_points3D: (N,) int, 3D points observed in each image (0 when unregistered).
+        mean_reprojection_error: pixels (NaN if nothing registered).
+        n_models: number of models COLMAP returned; other_model_sizes: registered images of the
+            models that were not kept (largest first).
+        mapper, matching: what was used; n_pairs: image pairs matched.
+        step_ratio: largest / median consecutive camera-centre step (per source-frame index).
+        points_per_image: mean of n_points3D over registered images.
+        status: "ok" or "failed"; reason: why it failed ("" when ok).
+        timings: seconds of "extraction", "matching", "mapping" (child process wall clock).
+        log: COLMAP's log text.
+    """
+
+    image_names: list[str]
+    R: np.ndarray
+    T: np.ndarray
+    registered: np.ndarray
+    K: np.ndarray
+    camera_model: str
+    camera_params: np.ndarray
+    points3D: np.ndarray
+    points3D_rgb: np.ndarray
+    n_points3D: np.ndarray
+    mean_reprojection_error: float
+    n_models: int
+    other_model_sizes: list[int]
+    mapper: str
+    matching: str
+    n_pairs: int
+    step_ratio: float
+    points_per_image: float
+    status: str
+    reason: str
+    timings: dict = field(default_factory=dict)
+    log: str = ""
+
+    @property
+    def registered_fraction(self) -> float:
+        return float(np.mean(self.registered)) if len(self.registered) else 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def _check_config(cfg: SfMConfig) -> None:
+    if cfg.mapper not in MAPPERS:
+        raise ValueError(f"SfMConfig.mapper: expected one of {MAPPERS}, got {cfg.mapper!r}")
+    if cfg.matching not in MATCHINGS:
+        raise ValueError(f"SfMConfig.matching: expected one of {MATCHINGS}, got {cfg.matching!r}")
+    if cfg.camera_model not in CAMERA_MODELS:
+        raise ValueError(f"SfMConfig.camera_model: expected one of {CAMERA_MODELS}, got {cfg.camera_model!r}")
+    if cfg.threads < 1:
+        raise ValueError(f"SfMConfig.threads: expected >= 1, got {cfg.threads}")
+    if cfg.overlap < 1:
+        raise ValueError(f"SfMConfig.overlap: expected >= 1, got {cfg.overlap}")
+
+
+def sequential_pairs(n: int, overlap: int, quadratic: bool, loop_closure: bool, loop_overlap: int):
+    """Image index pairs (i, j), i < j, for a video: a sliding window plus loop-closing pairs.
+
+    Args:
+        n: number of frames.
+        overlap: each frame is paired with the next ``overlap`` frames.
+        quadratic: also pair frame i with i + 2^k for 2^k <= n (COLMAP's quadratic overlap),
+            which links frames far apart in index.
+        loop_closure: pair the first ``loop_overlap`` frames with the last ``loop_overlap``.
+
+    Returns:
+        sorted list of (i, j) tuples without duplicates.
+    """
+    pairs = set()
+    for i in range(n):
+        for d in range(1, overlap + 1):
+            if i + d < n:
+                pairs.add((i, i + d))
+        if quadratic:
+            d = 1
+            while i + d < n:
+                pairs.add((i, i + d))
+                d *= 2
+    if loop_closure and n > 2:
+        k = min(loop_overlap, n // 2)
+        for i in range(k):
+            for j in range(n - k, n):
+                if i < j:
+                    pairs.add((i, j))
+    return sorted(pairs)
+
+
+def _step_ratio(R: np.ndarray, T: np.ndarray, registered: np.ndarray, source_frames: np.ndarray) -> float:
+    """Largest / median step between consecutive registered camera centres, per source frame."""
+    idx = np.flatnonzero(registered)
+    if len(idx) < 3:
+        return float("nan")
+    C = camera_centre(R[idx], T[idx])
+    gaps = np.diff(source_frames[idx]).astype(np.float64)
+    steps = np.linalg.norm(np.diff(C, axis=0), axis=1) / np.maximum(gaps, 1.0)
+    med = np.median(steps)
+    return float(steps.max() / med) if med > 0 else float("inf")
+
+
+def _diagnose(res: dict, cfg: SfMConfig, log_text: str) -> str:
+    """The reason a reconstruction is unusable, or "" (checks that need no ground truth)."""
+    n = len(res["registered"])
+    k = int(res["registered"].sum())
+    reasons = []
+    if k < max(3, cfg.min_registered_fraction * n):
+        r = f"registered only {k} of {n} frames (< {cfg.min_registered_fraction:.0%})"
+        if "No good initial image pair found" in log_text:
+            r += "; COLMAP found no good initial image pair (too little texture or overlap)"
+        reasons.append(r)
+    if k >= 3 and not res["step_ratio"] <= cfg.max_step_ratio:
+        reasons.append(f"camera path jumps: largest/median consecutive camera step = {res['step_ratio']:.2f} "
+                       f"(> {cfg.max_step_ratio}), likely a wrong model")
+    if k >= 1 and not res["points_per_image"] >= cfg.min_points_per_image:
+        reasons.append(f"only {res['points_per_image']:.1f} 3D points per registered image "
+                       f"(< {cfg.min_points_per_image}), too little texture")
+    return "; ".join(reasons)
+
+
+def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = None, log_path=None,
+            source_frames: np.ndarray | None = None) -> SfMResult:
+    """Reconstruct the cameras of the frames in ``image_dir`` with COLMAP.
+
+    Mapper default: on Middlebury templeSR (16 real photos 22.5 deg apart, fixed intrinsics)
+    the global mapper registered 16/16, COLMAP's default incremental mapper 13/16; the relaxed
+    incremental options in :class:`SfMConfig` also reach 16/16.
+
+    Args:
+        image_dir: folder of frames (png/jpg, sorted by name = temporal order), all the same size.
+        work_dir: scratch folder for COLMAP's database and models (created; old contents replaced).
+        K: (3, 3) known intrinsics in OpenCV convention (kept fixed), or None to estimate them.
+        cfg: options.
+        log_path: file that receives COLMAP's log (default ``work_dir/colmap.log``).
+        source_frames: (N,) source frame numbers of the frames (for the camera-step check when
+            frames are unevenly spaced); default 0..N-1.
+
+    Returns:
+        :class:`SfMResult`. COLMAP failures (no model, abort, timeout, garbage model) give
+        ``status == "failed"`` with a ``reason``; they never raise.
+
+    Raises:
+        ValueError for invalid input: missing folder, fewer than 2 frames, bad K or config.
+    """
+    cfg = cfg or SfMConfig()
+    _check_config(cfg)
+    image_dir = Path(image_dir)
+    if not image_dir.is_dir():
+        raise ValueError(f"{image_dir}: image folder does not exist (extract the frames first)")
+    frames = list_frames(image_dir)
+    if len(frames) < 2:
+        raise ValueError(f"{image_dir}: {len(frames)} frame(s); SfM needs at least 2 (check the video or "
+                         "lower the stride)")
+    names = [p.name for p in frames]
+    n = len(names)
+    if K is not None:
+        K = np.asarray(K, dtype=np.float64)
+        if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
+            raise ValueError(f"K: expected a finite (3, 3) intrinsics matrix with positive focals, got {K}")
+    if source_frames is None:
+        source_frames = np.arange(n)
+    source_frames = np.asarray(source_frames)
+    if source_frames.shape != (n,):
+        raise ValueError(f"source_frames: expected shape ({n},), got {source_frames.shape}")
+
+    work_dir = Path(work_dir)
+    work_dir.mkdir(parents=True, exist_ok=True)
+    log_path = Path(log_path) if log_path is not None else work_dir / "colmap.log"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    job = {
+        "image_dir": str(image_dir.resolve()),
+        "work_dir": str(work_dir.resolve()),
+        "names": names,
+        "K": None if K is None else K.tolist(),
+        "cfg": to_dict(cfg),
+        "out": str((work_dir / "sfm_result.npz").resolve()),
+    }
+    out = Path(job["out"])
+    if out.exists():
+        out.unlink()
+    job_path = work_dir / "sfm_job.json"
+    job_path.write_text(json.dumps(job, indent=1))
+
+    env = dict(os.environ)
+    # the child must import this very package, installed or not
+    pkg_root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = pkg_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        env[var] = str(cfg.threads)
+    t0 = time.perf_counter()
+    log.info("SfM on %d frames of %s (%s mapper), COLMAP log: %s", n, image_dir, cfg.mapper, log_path)
+    with open(log_path, "w") as logf:
+        try:
+            proc = subprocess.run([sys.executable, "-m", "vpdr.reconstruct.sfm", str(job_path)],
+                                  stdout=logf, stderr=subprocess.STDOUT, env=env, timeout=cfg.timeout_s)
+            rc, timed_out = proc.returncode, False
+        except subprocess.TimeoutExpired:
+            rc, timed_out = None, True
+    log_text = log_path.read_text(errors="replace")
+    wall = time.perf_counter() - t0
+
+    reason = ""
+    if timed_out:
+        reason = f"COLMAP did not finish within {cfg.timeout_s:.0f} s"
+    elif rc != 0:
+        if rc < 0:
+            try:
+                sig = signal.Signals(-rc).name
+            except ValueError:
+                sig = f"signal {-rc}"
+            reason = f"COLMAP process killed by {sig}"
+        else:
+            reason = f"COLMAP process exited with status {rc}"
+        tail = [ln for ln in log_text.strip().splitlines() if ln.strip()][-3:]
+        if tail:
+            reason += " (log: " + " | ".join(t.strip()[:200] for t in tail) + ")"
+    elif not out.exists():
+        reason = "COLMAP process wrote no result"
+    if reason:
+        log.warning("SfM failed on %s: %s", image_dir, reason)
+        return _failed_result(names, cfg, reason, log_text, {"total": wall})
+
+    with np.load(out, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    info = json.loads(str(d.pop("info")))
+    res = {
+        "registered": d["registered"].astype(bool),
+        "R": d["R"], "T": d["T"],
+    }
+    res["step_ratio"] = _step_ratio(res["R"], res["T"], res["registered"], source_frames)
+    k_reg = int(res["registered"].sum())
+    res["points_per_image"] = float(d["n_points3D"][res["registered"]].mean()) if k_reg else 0.0
+    reason = info.get("error", "") or _diagnose(res, cfg, log_text)
+    timings = dict(info["timings"], total=wall)
+    result = SfMResult(
+        image_names=names, R=res["R"], T=res["T"], registered=res["registered"],
+        K=colmap_to_opencv_intrinsics(d["K_colmap"]), camera_model=info["camera_model"],
+        camera_params=d["camera_params"], points3D=d["points3D"], points3D_rgb=d["points3D_rgb"],
+        n_points3D=d["n_points3D"].astype(np.int64), mean_reprojection_error=float(info["mean_reproj"]),
+        n_models=int(info["n_models"]), other_model_sizes=list(info["other_model_sizes"]),
+        mapper=cfg.mapper, matching=info["matching"], n_pairs=int(info["n_pairs"]),
+        step_ratio=res["step_ratio"], points_per_image=res["points_per_image"],
+        status="failed" if reason else "ok", reason=reason, timings=timings, log=log_text,
+    )
+    if reason:
+        log.warning("SfM on %s: %s", image_dir, reason)
+    else:
+        log.info("SfM on %s: %d/%d registered, %d points, %.2f px reprojection error", image_dir,
+                 k_reg, n, len(result.points3D), result.mean_reprojection_error)
+    return result
+
+
+def _failed_result(names, cfg, reason, log_text, timings) -> SfMResult:
+    n = len(names)
+    return SfMResult(
+        image_names=names, R=np.full((n, 3, 3), np.nan), T=np.full((n, 3), np.nan),
+        registered=np.zeros(n, bool), K=np.full((3, 3), np.nan), camera_model="",
+        camera_params=np.zeros(0), points3D=np.zeros((0, 3)), points3D_rgb=np.zeros((0, 3), np.uint8),
+        n_points3D=np.zeros(n, np.int64), mean_reprojection_error=float("nan"), n_models=0,
+        other_model_sizes=[], mapper=cfg.mapper, matching="", n_pairs=0, step_ratio=float("nan"),
+        points_per_image=0.0, status="failed", reason=reason, timings=timings, log=log_text,
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Child process: everything that touches pycolmap runs below, in `python -m vpdr.reconstruct.sfm`.
+
+
+def _colmap_job(job: dict) -> None:
+    import pycolmap
+
+    cfg = from_dict(SfMConfig, job["cfg"], "sfm")
+    names = job["names"]
+    n = len(names)
+    work = Path(job["work_dir"])
+    image_dir = job["image_dir"]
+    K = None if job["K"] is None else np.asarray(job["K"], dtype=np.float64)
+    threads, seed = cfg.threads, cfg.seed
+    pycolmap.set_random_seed(seed)
+
+    db = work / "database.db"
+    for p in (db, work / "database.db-wal", work / "database.db-shm"):
+        if p.exists():
+            p.unlink()
+    sparse = work / "sparse"
+    if sparse.exists():
+        import shutil
+
+        shutil.rmtree(sparse)
+    sparse.mkdir(parents=True)
+    timings = {}
+
+    # --- features: one camera for the sequence
+    reader = pycolmap.ImageReaderOptions()
+    if K is not None:
+        Kc = opencv_to_colmap_intrinsics(K)
+        reader.camera_model = "PINHOLE"
+        reader.camera_params = f"{Kc[0, 0]!r},{Kc[1, 1]!r},{Kc[0, 2]!r},{Kc[1, 2]!r}"
+    else:
+        reader.camera_model = cfg.camera_model
+    ext = pycolmap.FeatureExtractionOptions()
+    ext.num_threads = threads
+    ext.max_image_size = cfg.max_image_size
+    ext.use_gpu = False
+    ext.sift.max_num_features = cfg.max_num_features
+    t = time.perf_counter()
+    pycolmap.extract_features(db, image_dir, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
+                              reader_options=reader, extraction_options=ext, device=pycolmap.Device.cpu)
+    timings["extraction"] = time.perf_counter() - t
+
+    # --- matching
+    mopt = pycolmap.FeatureMatchingOptions()
+    mopt.num_threads = threads
+    mopt.use_gpu = False
+    vopt = pycolmap.TwoViewGeometryOptions()
+    vopt.min_num_inliers = cfg.min_num_inliers
+    vopt.ransac.random_seed = seed
+    vopt.ransac.num_threads = 1
+    matching = cfg.matching
+    if matching == "auto":
+        matching = "exhaustive" if n < cfg.exhaustive_below else "sequential"
+    t = time.perf_counter()
+    if matching == "exhaustive":
+        popt = pycolmap.ExhaustivePairingOptions()
+        pycolmap.match_exhaustive(db, matching_options=mopt, pairing_options=popt, verification_options=vopt,
+                                  device=pycolmap.Device.cpu)
+        n_pairs = n * (n - 1) // 2
+    else:
+        # Our own pair list instead of match_sequential: it adds the loop-closing pairs without
+        # COLMAP's loop detection (which needs a vocabulary tree and aborts here).
+        pairs = sequential_pairs(n, cfg.overlap, cfg.quadratic_overlap, cfg.loop_closure, cfg.loop_overlap)
+        pairs_path = work / "pairs.txt"
+        pairs_path.write_text("".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
+        popt = pycolmap.ImportedPairingOptions()
+        popt.match_list_path = str(pairs_path)
+        pycolmap.match_image_pairs(db, matching_options=mopt, pairing_options=popt, verification_options=vopt,
+                                   device=pycolmap.Device.cpu)
+        n_pairs = len(pairs)
+    timings["matching"] = time.perf_counter() - t
+
+    # --- mapping
+    fixed = K is not None and not cfg.refine_known_intrinsics
+    t = time.perf_counter()
+    if cfg.mapper == "incremental":
+        opt = pycolmap.IncrementalPipelineOptions()
+        opt.num_threads = threads
+        opt.random_seed = seed
+        opt.mapper.num_threads = threads
+        opt.mapper.random_seed = seed
+        opt.triangulation.random_seed = seed
+        opt.mapper.abs_pose_min_num_inliers = cfg.abs_pose_min_num_inliers
+        opt.mapper.abs_pose_min_inlier_ratio = cfg.abs_pose_min_inlier_ratio
+        opt.triangulation.ignore_two_view_tracks = cfg.ignore_two_view_tracks
+        opt.min_model_size = 3
+        opt.ba_use_gpu = False
+        if fixed:
+            opt.ba_refine_focal_length = False
+            opt.ba_refine_principal_point = False
+            opt.ba_refine_extra_params = False
+            opt.mapper.abs_pose_refine_focal_length = False
+            opt.mapper.abs_pose_refine_extra_params = False
+        models = pycolmap.incremental_mapping(db, image_dir, sparse, options=opt)
+    else:
+        opt = pycolmap.GlobalPipelineOptions()
+        opt.num_threads = threads
+        opt.random_seed = seed
+        gm = opt.mapper
+        gm.num_threads = threads
+        gm.random_seed = seed
+        gm.rotation_averaging.random_seed = seed
+        gm.global_positioning.random_seed = seed
+        gm.global_positioning.use_gpu = False
+        gm.retriangulation.random_seed = seed
+        ba = gm.bundle_adjustment
+        ba.ceres.use_gpu = False
+        ba.ceres.solver_options.num_threads = threads
+        if fixed:
+            ba.refine_focal_length = False
+            ba.refine_principal_point = False
+            ba.refine_extra_params = False
+        models = pycolmap.global_mapping(db, image_dir, sparse, options=opt)
+    timings["mapping"] = time.perf_counter() - t
+
+    info = {"matching": matching, "n_pairs": n_pairs, "timings": timings, "n_models": len(models),
+            "other_model_sizes": [], "camera_model": "", "mean_reproj": float("nan"), "error": ""}
+    R = np.full((n, 3, 3), np.nan)
+    T = np.full((n, 3), np.nan)
+    registered = np.zeros(n, bool)
+    n_pts = np.zeros(n, np.int64)
+    K_colmap = np.full((3, 3), np.nan)
+    params = np.zeros(0)
+    P = np.zeros((0, 3))
+    rgb = np.zeros((0, 3), np.uint8)
+    if not models:
+        info["error"] = "COLMAP returned no model"
+        if n >= 1:
+            info["error"] += " (no image pair with enough verified matches to start; too little texture?)"
+    else:
+        # largest model by registered images; ties by 3D points, then by key for determinism
+        keys = sorted(models, key=lambda k: (-models[k].num_reg_images(), -models[k].num_points3D(), k))
+        rec = models[keys[0]]
+        info["best_model"] = int(keys[0])
+        info["other_model_sizes"] = [int(models[k].num_reg_images()) for k in keys[1:]]
+        index = {name: i for i, name in enumerate(names)}
+        for img in rec.images.values():
+            if not img.has_pose:
+                continue
+            i = index[img.name]
+            cfw = img.cam_from_world()
+            R[i] = cfw.rotation.matrix()
+            T[i] = cfw.translation
+            registered[i] = True
+            n_pts[i] = img.num_points3D
+        cams = list(rec.cameras.values())
+        cam = cams[0]
+        K_colmap = np.asarray(cam.calibration_matrix(), dtype=np.float64)
+        params = np.asarray(cam.params, dtype=np.float64)
+        info["camera_model"] = str(cam.model_name)
+        info["mean_reproj"] = float(rec.compute_mean_reprojection_error())
+        pids = sorted(rec.points3D)
+        if pids:
+            P = np.array([rec.points3D[p].xyz for p in pids], dtype=np.float64)
+            rgb = np.array([rec.points3D[p].color for p in pids], dtype=np.uint8)
+    np.savez(job["out"] + ".tmp.npz", R=R, T=T, registered=registered, n_points3D=n_pts, K_colmap=K_colmap,
+             camera_params=params, points3D=P, points3D_rgb=rgb, info=json.dumps(info))
+    os.replace(job["out"] + ".tmp.npz", job["out"])
+
+
+def _main(argv: list[str]) -> int:
+    if len(argv) != 1:
+        sys.stderr.write("usage: python -m vpdr.reconstruct.sfm JOB.json\n")
+        return 2
+    import pycolmap
+
+    # glog to stderr, which the parent sends to the rule's log
+    pycolmap.logging.logtostderr = True
+    pycolmap.logging.minloglevel = 0
+    job = json.loads(Path(argv[0]).read_text())
+    _colmap_job(job)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

@@ -1,0 +1,62 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: >
+  vpdr configuration (config.yaml and the presets in config/). Every key is listed here with its
+  type and default; an unknown key or a wrong type stops the run before any job starts.
+type: object
+additionalProperties: false
+required: [data, seed, categories]
+properties:
+  seed:
+    type: integer
+    description: Seed of every random draw (data generation, training, evaluation).
+    default: 0
+  data:
+    type: object
+    additionalProperties: false
+    description: Where the input sequences come from.
+    properties:
+      source:
+        type: string
+        enum: [synthetic, folder]
+        description: "'synthetic' renders the toy categories; 'folder' reads <root>/<category>/<sequence>/."
+        default: synthetic
+      root:
+        type: [string, "null"]
+        description: Folder of the user's sequences (source 'folder' only).
+        default: null
+    required: [source]
+  categories:
+    type: object
+    description: One entry per object category, keyed by its name (e.g. car, chair).
+    minProperties: 1
+    propertyNames:
+      pattern: "^[a-z][a-z0-9_]*$"
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [modality, n_train_sequences, n_heldout_sequences, n_test_images]
+      properties:
+        modality:
+          type: string
+          enum: [rgb, rgbd]
+          description: "rgb: COLMAP SfM + multi-view depth (scale unknown); rgbd: RGBD tracking + sensor depth (metres)."
+        n_train_sequences:
+          type: integer
+          minimum: 1
+          description: Sequences used for training (the first ones, in name order).
+        n_heldout_sequences:
+          type: integer
+          minimum: 0
+          description: Sequences kept out of training for the held-out-sequence test set (LDOS/FrC protocol).
+        n_test_images:
+          type: integer
+          minimum: 0
+          description: Single images of unseen instances in the Pascal3D-style test set (synthetic data only).
+  synth:
+    $ref: "#/$defs/synth"
+$defs:
+  synth:
+    type: object
+    additionalProperties: false
+    description: Procedural data generator (vpdr.synth.SynthConfig); keys are its fields.
+    default: {}

@@ -149,14 +149,47 @@ def write_cameras(path, K: np.ndarray, R: np.ndarray, T: np.ndarray, frame_ids: 
     for name, a, tail in (("K", K, (3, 3)), ("R", R, (3, 3)), ("T", T, (3,))):
         if np.shape(a) != (n, *tail):
             raise ValueError(f"{name}: expected {(n, *tail)}, got {np.shape(a)}")
-    np.savez(path, K=np.asarray(K, np.float64), R=np.asarray(R, np.float64),
-             T=np.asarray(T, np.float64), frame_ids=np.asarray(frame_ids, np.int64))
+    savez_deterministic(path, K=np.asarray(K, np.float64), R=np.asarray(R, np.float64),
+                        T=np.asarray(T, np.float64), frame_ids=np.asarray(frame_ids, np.int64))
 
 
 def read_cameras(path) -> dict:
     """Read GT cameras written by :func:`write_cameras`: dict of K, R, T, frame_ids."""
     with np.load(path) as z:
         return {k: z[k] for k in ("K", "R", "T", "frame_ids")}
+
+
+def savez_deterministic(path, compress: bool = True, **arrays) -> None:
+    """``np.savez(_compressed)`` with fixed zip timestamps, so equal arrays give equal bytes.
+
+    (``np.savez`` stamps every member with the current time.) Readable with ``np.load``.
+    """
+    import zipfile
+
+    from numpy.lib import format as npformat
+
+    method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+    with zipfile.ZipFile(path, mode="w", compression=method, allowZip64=True) as zf:
+        for key, val in arrays.items():
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = method
+            with zf.open(info, "w", force_zip64=True) as f:
+                npformat.write_array(f, np.asanyarray(val), allow_pickle=False)
+
+
+def write_gt_frames(path, depth: np.ndarray, mask: np.ndarray) -> None:
+    """Write ``frames.npz``: depth (N,H,W) float32 metres (0 = no surface), mask (N,H,W) bool."""
+    depth = np.asarray(depth, dtype=np.float32)
+    mask = np.asarray(mask, dtype=bool)
+    if depth.ndim != 3 or mask.shape != depth.shape:
+        raise ValueError(f"depth, mask: expected equal (N, H, W) shapes, got {depth.shape}, {mask.shape}")
+    savez_deterministic(path, depth=depth, mask=mask)
+
+
+def read_gt_frames(path) -> dict:
+    """Read ``frames.npz`` written by :func:`write_gt_frames`: dict of depth, mask."""
+    with np.load(path) as z:
+        return {"depth": z["depth"], "mask": z["mask"]}
 
 
 def list_frames(folder) -> list[Path]:

@@ -400,7 +400,7 @@ def _colmap_job(job: dict) -> None:
     if K is not None:
         Kc = opencv_to_colmap_intrinsics(K)
         reader.camera_model = "PINHOLE"
-        reader.camera_params = f"{Kc[0, 0]!r},{Kc[1, 1]!r},{Kc[0, 2]!r},{Kc[1, 2]!r}"
+        reader.camera_params = ",".join(repr(float(v)) for v in (Kc[0, 0], Kc[1, 1], Kc[0, 2], Kc[1, 2]))
     else:
         reader.camera_model = cfg.camera_model
     ext = pycolmap.FeatureExtractionOptions()

@@ -114,7 +114,8 @@ def zero_insert_conv5x5(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tenso
         (B, Cout, 2H, 2W).
     """
     if weight.shape[-2:] != (5, 5):
-        raise ValueError(f"zero_insert_conv5x5: expected a (Cout, Cin, 5, 5) weight, got {tuple(weight.shape)}")
+        raise ValueError(f"zero_insert_conv5x5: expected a (Cout, Cin, 5, 5) weight, "
+                         f"got {tuple(weight.shape)}")
     B, _, H, W = x.shape
     # Output row 2i uses kernel rows 0, 2, 4 on x rows i-1, i, i+1 (pad 1 above and below);
     # output row 2i+1 uses kernel rows 1, 3 on x rows i, i+1 (pad 1 below). Same for columns.

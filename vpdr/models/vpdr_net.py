@@ -55,7 +55,8 @@ class VpDRNet(nn.Module):
                 generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
         c = self.config
         if image.ndim != 4 or tuple(image.shape[1:]) != (3, c.height, c.width):
-            raise ValueError(f"VpDRNet: expected image (B, 3, {c.height}, {c.width}), got {tuple(image.shape)}")
+            raise ValueError(f"VpDRNet: expected image (B, 3, {c.height}, {c.width}), "
+                             f"got {tuple(image.shape)}")
         x = (image - self.mean) / self.std if c.normalize_input else image
         hc = self.hypercolumn(self.trunk(x))
         out = {"hc": hc, **self.vp(hc)}

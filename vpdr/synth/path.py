@@ -1,0 +1,52 @@
+"""Hand-held walk-around camera paths."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vpdr.geometry.rotation import so3_exp
+from vpdr.geometry.transform import look_at
+from vpdr.synth.config import SynthConfig
+
+
+def walkaround(rng: np.random.Generator, cfg: SynthConfig, target: np.ndarray, size: float) -> dict:
+    """A full or partial circle around ``target`` with slow elevation / radius changes and jitter.
+
+    The start azimuth is uniform and the direction random, so every sequence's frames start from
+    a different side of the object (each reconstruction then has its own arbitrary frame).
+
+    Args:
+        target: (3,) point the camera looks at (the object's bounding-box centre), metres.
+        size: object size (bounding-box diagonal), metres; the radius is in these units.
+
+    Returns:
+        dict with ``R`` (N, 3, 3), ``T`` (N, 3) world-to-camera (OpenCV axes), ``eye`` (N, 3),
+        ``azimuth_deg``, ``elevation_deg``, ``radius`` (N,) and the scalar path settings.
+    """
+    n = int(rng.integers(cfg.n_frames[0], cfg.n_frames[1] + 1))
+    arc = float(rng.uniform(*cfg.arc_deg))
+    az0 = float(rng.uniform(0.0, 360.0))
+    direction = int(rng.choice([-1, 1]))
+    full = arc >= 360.0 - 1e-9
+    t = np.arange(n) / (n if full else n - 1)  # a full circle must not repeat its first view
+    az = np.deg2rad(az0 + direction * arc * t)
+    el_mid = float(rng.uniform(*cfg.elevation_deg))
+    el = np.deg2rad(el_mid + cfg.elevation_wobble_deg * np.sin(2 * np.pi * rng.uniform(0.5, 1.5) * t
+                                                                 + rng.uniform(0, 2 * np.pi)))
+    r0 = float(rng.uniform(*cfg.radius)) * size
+    r = r0 * (1.0 + cfg.radius_wobble * np.sin(2 * np.pi * rng.uniform(0.5, 1.5) * t + rng.uniform(0, 2 * np.pi)))
+    eye = target + r[:, None] * np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1)
+    eye = eye + rng.normal(0.0, cfg.position_jitter * r0, size=(n, 3))
+    eye[:, 2] = np.maximum(eye[:, 2], 0.05 * size)  # never below the floor
+    tgt = target + rng.normal(0.0, cfg.target_jitter * size, size=(n, 3))
+    R, T = look_at(eye, tgt)
+    # hand-held roll about the optical axis: R' = R_roll R keeps the camera centre
+    roll = np.deg2rad(rng.normal(0.0, cfg.roll_jitter_deg, size=n))
+    R_roll = so3_exp(np.stack([np.zeros(n), np.zeros(n), roll], 1))
+    R = R_roll @ R
+    T = (R_roll @ T[..., None])[..., 0]
+    return {
+        "R": R, "T": T, "eye": eye, "azimuth_deg": np.rad2deg(az), "elevation_deg": np.rad2deg(el),
+        "radius": r, "n_frames": n, "arc_deg": arc, "start_azimuth_deg": az0, "direction": direction,
+        "radius_mean": r0, "elevation_mean_deg": el_mid,
+    }

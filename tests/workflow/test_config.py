@@ -49,21 +49,21 @@ def test_snakemake_refuses_a_bad_key_before_any_job(tmp_path):
     assert "'n_train_sequence' was unexpected" in r.stderr + r.stdout
 
 
-def _schema_section(name):
+def test_committed_schema_is_generated_from_the_stage_dataclasses():
+    """workflow/schemas/config.schema.yaml == `python -m vpdr.workflow schema` (no drift)."""
+    from vpdr.workflow import schema_yaml
+
+    assert SCHEMA.read_text() == schema_yaml(REPO / "workflow" / "schemas" / "config.base.yaml"), (
+        "config schema is stale: run `python -m vpdr.workflow schema`")
+
+
+def test_every_stage_option_has_type_default_and_description():
     schema = yaml.safe_load(SCHEMA.read_text())
-    node = schema["properties"][name]
-    if "$ref" in node:
-        node = schema["$defs"][node["$ref"].split("/")[-1]]
-    return node
+    from vpdr.workflow import RUNTIME_FIELDS, STAGE_SECTIONS, stage_class
 
-
-@pytest.mark.parametrize("section,cls_path", [("synth", "vpdr.synth:SynthConfig")])
-def test_schema_documents_every_stage_option(section, cls_path):
-    """Each config section lists exactly the fields of its stage dataclass, with descriptions."""
-    mod, cls = cls_path.split(":")
-    klass = getattr(__import__(mod, fromlist=[cls]), cls)
-    node = _schema_section(section)
-    props = node.get("properties", {})
-    assert set(props) == {f.name for f in dataclasses.fields(klass)}
-    for key, p in props.items():
-        assert "description" in p and "default" in p, f"{section}.{key} lacks description/default"
+    for section in STAGE_SECTIONS:
+        props = schema["$defs"][section]["properties"]
+        fields = {f.name for f in dataclasses.fields(stage_class(section))} - RUNTIME_FIELDS
+        assert set(props) == fields, section
+        for key, p in props.items():
+            assert "default" in p and len(p["description"]) > 3, f"{section}.{key}"

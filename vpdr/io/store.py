@@ -101,13 +101,14 @@ class SequenceData:
         specs = dict(_ARRAYS)
         if self.masks is not None:
             specs.update(_OPTIONAL)
-        for name, (dtype, tail) in specs.items():
+        for name, (_, tail) in specs.items():
             a = getattr(self, name)
             want = (N, *tail(H, W))
             if tuple(a.shape) != want:
                 raise ValueError(f"{name}: expected shape {want}, got {tuple(a.shape)}")
-        if N == 0:
-            raise ValueError("a store needs at least one frame")
+        if N == 0 and not self.quality.get("failure"):
+            raise ValueError("a store needs at least one frame (an empty store must state "
+                             "quality['failure'])")
 
 
 def _tmp_path(path: Path) -> Path:

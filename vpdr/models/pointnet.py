@@ -31,8 +31,9 @@ def sample_at_pixels(features: torch.Tensor, uv: torch.Tensor, image_size: tuple
 
     The feature map covers the whole image at any resolution; pixel centres follow OpenCV (centre of
     pixel (u, v) at (u, v)), so pixel u sits at normalized x = (2u + 1) / W - 1 with
-    ``align_corners=False`` (the convention of the bilinear resizes that built the HC). Points
-    outside the image read zero-padded features.
+    ``align_corners=False`` (the convention of the bilinear resizes that built the HC). Pixels
+    within half a feature cell of the border lie outside the outermost feature centres; they read
+    the border features (``padding_mode="border"``) rather than a blend with zeros.
 
     Args:
         features: (B, C, h, w) map over the image.
@@ -48,7 +49,7 @@ def sample_at_pixels(features: torch.Tensor, uv: torch.Tensor, image_size: tuple
     H, W = image_size
     scale = uv.new_tensor([2.0 / W, 2.0 / H])
     grid = (uv + 0.5) * scale - 1.0
-    out = F.grid_sample(features, grid[:, None], mode="bilinear", padding_mode="zeros", align_corners=False)
+    out = F.grid_sample(features, grid[:, None], mode="bilinear", padding_mode="border", align_corners=False)
     return out[:, :, 0].transpose(1, 2)
 
 

@@ -52,11 +52,4 @@ properties:
           type: integer
           minimum: 0
           description: Single images of unseen instances in the Pascal3D-style test set (synthetic data only).
-  synth:
-    $ref: "#/$defs/synth"
-$defs:
-  synth:
-    type: object
-    additionalProperties: false
-    description: Procedural data generator (vpdr.synth.SynthConfig); keys are its fields.
-    default: {}
+$defs: {}

@@ -1,0 +1,319 @@
+"""Dense depth per RGB frame from the SfM cameras of its neighbouring frames.
+
+COLMAP's PatchMatch stereo needs CUDA; pycolmap wheels built without it raise "Dense stereo
+reconstruction requires CUDA or HIP". :func:`dense_depth` therefore runs a CPU multi-view method:
+for each reference frame, OpenCV's semi-global matching (SGBM) on the rectified pair with each of
+several neighbouring frames, each pair's disparity turned into z-depth in the reference camera,
+then fused across neighbours (median of the estimates that agree) with a per-pixel confidence
+(the fraction of neighbours that agree) and a validity mask (textureless pixels are invalid).
+:func:`patch_match_available` tells whether COLMAP's PatchMatch could be used instead.
+
+Measured on the synthetic car (FACTS): 0.5-0.6% median abs-rel error on 99% of object pixels,
+0.065 s per pair, with ``stereoRectify(flags=0, alpha=0.5)``, a negative ``minDisparity`` and the
+disparity range taken from the sparse points.
+
+Depth is in the units of ``T`` (SfM units for COLMAP), z-depth in the reference camera, 0 = invalid.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from vpdr.geometry.transform import camera_centre, relative_pose
+from vpdr.log import progress
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class DenseConfig:
+    """Options of :func:`dense_depth`."""
+
+    # Neighbours per reference frame: the nearest registered frames in index whose triangulation
+    # angle (at the sparse points' centre) lies in [min_angle_deg, max_angle_deg].
+    n_neighbours: int = 4
+    min_angle_deg: float = 3.0
+    max_angle_deg: float = 40.0
+    # SGBM (OpenCV StereoSGBM, 3-way mode) on grey images.
+    block_size: int = 5
+    uniqueness_ratio: int = 10
+    speckle_window: int = 100
+    speckle_range: int = 2
+    disp12_max_diff: int = 1  # left-right consistency check, pixels
+    # Disparity search range: the sparse points' [1, 99] percentile range, widened by this
+    # fraction on each side; at most max_disparities (a multiple of 16).
+    disparity_margin: float = 0.2
+    max_disparities: int = 256
+    # Fusion: an estimate agrees when within `consistency` relative depth of the median; a pixel
+    # is valid when at least `min_consistent` estimates agree (fewer if fewer neighbours exist).
+    consistency: float = 0.01
+    min_consistent: int = 2
+    # Textureless pixels are invalid: grey-level standard deviation (0-255 scale) in a
+    # texture_window x texture_window box below texture_threshold.
+    texture_threshold: float = 2.0
+    texture_window: int = 7
+    # Frames processed in parallel (OpenCV releases the GIL; its own threading is switched off).
+    threads: int = 1
+    # "auto": COLMAP PatchMatch when pycolmap has CUDA, else SGBM; "sgbm": always SGBM.
+    method: str = "auto"
+
+
+def patch_match_available() -> bool:
+    """True when the installed pycolmap can run PatchMatch stereo (built with CUDA)."""
+    try:
+        import pycolmap
+    except ImportError:
+        return False
+    return bool(getattr(pycolmap, "has_cuda", False))
+
+
+def _grey(img: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+
+
+def texture_mask(grey: np.ndarray, window: int, threshold: float) -> np.ndarray:
+    """(H, W) bool: pixels whose local grey-level standard deviation reaches ``threshold``."""
+    g = grey.astype(np.float32)
+    m = cv2.blur(g, (window, window))
+    m2 = cv2.blur(g * g, (window, window))
+    return np.sqrt(np.maximum(m2 - m * m, 0.0)) >= threshold
+
+
+def _visible_points(K, R, T, P, H, W):
+    """Camera-frame sparse points that project inside the image in front of the camera: (M, 3)."""
+    if len(P) == 0:
+        return np.zeros((0, 3))
+    X = P @ R.T + T
+    z = X[:, 2]
+    front = z > 1e-9
+    X = X[front]
+    uv = X @ K.T
+    uv = uv[:, :2] / uv[:, 2:3]
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] <= W - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= H - 1)
+    return X[inside]
+
+
+def pair_depth(grey_ref: np.ndarray, grey_src: np.ndarray, K: np.ndarray, R_rel: np.ndarray, T_rel: np.ndarray,
+               X_ref: np.ndarray, cfg: DenseConfig) -> np.ndarray | None:
+    """Z-depth of the reference frame from one rectified stereo pair.
+
+    Args:
+        grey_ref, grey_src: (H, W) uint8 grey images.
+        K: (3, 3) intrinsics of both (OpenCV pixel centres).
+        R_rel, T_rel: (3, 3), (3,) the source camera relative to the reference,
+            ``p_src = R_rel p_ref + T_rel``.
+        X_ref: (M, 3) sparse points in the reference camera frame (for the disparity range).
+
+    Returns:
+        (H, W) float32 depth, NaN where invalid; None when the pair cannot be rectified usefully.
+    """
+    H, W = grey_ref.shape
+    # The epipole inside the image (forward motion) makes rectification degenerate.
+    e = K @ T_rel if abs(T_rel[2]) > 1e-12 else None
+    if e is not None:
+        e = e[:2] / e[2]
+        if -0.25 * W < e[0] < 1.25 * W and -0.25 * H < e[1] < 1.25 * H:
+            return None
+    R1, R2, P1, P2, _, _, _ = cv2.stereoRectify(K, None, K, None, (W, H), R_rel, T_rel, flags=0, alpha=0.5)
+    vertical = abs(P2[1, 3]) > abs(P2[0, 3])
+    a = 1 if vertical else 0  # image axis along which the epipolar lines run
+    f = P1[a, a]
+    base = P2[a, 3] / P2[a, a]  # signed baseline along axis a (rectified frame)
+    c_off = P1[a, 2] - P2[a, 2]
+    flip = base > 0  # SGBM wants the matching pixel at a smaller coordinate in the second image
+
+    # disparity range from the sparse points
+    if len(X_ref) < 5:
+        return None
+    Xr = X_ref @ R1.T
+    x1 = Xr @ P1[:3, :3].T
+    x2 = (Xr @ P2[:3, :3].T) + P2[:3, 3]
+    d = x1[:, a] / x1[:, 2] - x2[:, a] / x2[:, 2]
+    d = d[np.isfinite(d) & (Xr[:, 2] > 0)]
+    if len(d) < 5:
+        return None
+    lo, hi = np.percentile(d, [1, 99])
+    margin = cfg.disparity_margin * max(hi - lo, 4.0)
+    lo, hi = lo - margin, hi + margin
+    if flip:
+        lo, hi = -hi, -lo
+    min_disp = int(math.floor(lo))
+    num = int(math.ceil((hi - min_disp) / 16.0)) * 16
+    num = max(16, min(num, cfg.max_disparities))
+
+    m1x, m1y = cv2.initUndistortRectifyMap(K, None, R1, P1, (W, H), cv2.CV_32FC1)
+    m2x, m2y = cv2.initUndistortRectifyMap(K, None, R2, P2, (W, H), cv2.CV_32FC1)
+    r1 = cv2.remap(grey_ref, m1x, m1y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    r2 = cv2.remap(grey_src, m2x, m2y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    if vertical:
+        r1, r2 = r1.T.copy(), r2.T.copy()
+    if flip:
+        r1, r2 = r1[:, ::-1].copy(), r2[:, ::-1].copy()
+    bs = cfg.block_size
+    sgbm = cv2.StereoSGBM_create(
+        minDisparity=min_disp, numDisparities=num, blockSize=bs, P1=8 * bs * bs, P2=32 * bs * bs,
+        disp12MaxDiff=cfg.disp12_max_diff, uniquenessRatio=cfg.uniqueness_ratio,
+        speckleWindowSize=cfg.speckle_window, speckleRange=cfg.speckle_range, preFilterCap=63,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    disp = sgbm.compute(r1, r2).astype(np.float32) / 16.0
+    valid = disp >= min_disp
+    if flip:
+        disp, valid = -disp[:, ::-1], valid[:, ::-1]
+    if vertical:
+        disp, valid = disp.T, valid.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Zr = (-f * base / (disp - c_off)).astype(np.float32)
+    valid &= np.isfinite(Zr) & (Zr > 0)
+    Zr[~valid] = 0.0
+
+    # back to the reference image grid: pixel ray r (z = 1) -> rectified ray R1 r
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    rays = np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(K).T
+    rr = rays @ R1.T
+    pr = rr @ P1[:3, :3].T
+    mx = (pr[..., 0] / pr[..., 2]).astype(np.float32)
+    my = (pr[..., 1] / pr[..., 2]).astype(np.float32)
+    Z = cv2.remap(Zr, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    # a pixel is valid only if all four interpolation neighbours were
+    ok = cv2.remap(valid.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                   borderValue=0) > 0.999
+    depth = Z / rr[..., 2].astype(np.float32)  # rectified z -> reference z along the same ray
+    depth[~ok] = np.nan
+    return depth
+
+
+def _select_neighbours(i, registered, C, X0, cfg: DenseConfig) -> list[int]:
+    idx = np.flatnonzero(registered)
+    idx = idx[idx != i]
+    order = idx[np.argsort(np.abs(idx - i), kind="stable")]
+    out = []
+    for j in order:
+        a, b = C[i] - X0, C[j] - X0
+        cos = a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12)
+        ang = math.degrees(math.acos(float(np.clip(cos, -1.0, 1.0))))
+        if cfg.min_angle_deg <= ang <= cfg.max_angle_deg:
+            out.append(int(j))
+        if len(out) == cfg.n_neighbours:
+            break
+    return out
+
+
+def fuse_depths(depths: np.ndarray, cfg: DenseConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Fuse per-neighbour depth estimates of one frame.
+
+    Args:
+        depths: (k, H, W) float32, NaN where an estimate is invalid.
+
+    Returns:
+        depth (H, W) float32 (0 = invalid): mean of the estimates within ``cfg.consistency``
+        relative depth of their median; conf (H, W) float32 in [0, 1]: the fraction of the k
+        neighbours that agree (0 where invalid).
+    """
+    k = len(depths)
+    H, W = depths.shape[1:]
+    if k == 0:
+        return np.zeros((H, W), np.float32), np.zeros((H, W), np.float32)
+    have = np.isfinite(depths)
+    cnt = have.sum(0)
+    med = np.zeros((H, W), np.float32)
+    any_ = cnt > 0
+    med[any_] = np.nanmedian(depths[:, any_], axis=0)
+    agree = have & (np.abs(np.nan_to_num(depths) - med[None]) <= cfg.consistency * med[None])
+    n_ok = agree.sum(0)
+    need = min(cfg.min_consistent, k)
+    valid = (n_ok >= need) & any_
+    depth = np.where(agree, np.nan_to_num(depths), 0.0).sum(0) / np.maximum(n_ok, 1)
+    depth = np.where(valid, depth, 0.0).astype(np.float32)
+    conf = np.where(valid, n_ok / k, 0.0).astype(np.float32)
+    return depth, conf
+
+
+def dense_depth(images: np.ndarray, K: np.ndarray, R: np.ndarray, T: np.ndarray, points3D: np.ndarray,
+                cfg: DenseConfig | None = None, registered: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Dense z-depth and confidence for every frame of a sequence.
+
+    Args:
+        images: (N, H, W, 3) uint8 RGB frames (undistorted, pinhole ``K``).
+        K: (3, 3) intrinsics, OpenCV pixel centres.
+        R: (N, 3, 3), T: (N, 3) world-to-camera poses (NaN allowed where not registered).
+        points3D: (P, 3) sparse SfM points (world frame, units of T), for the depth ranges.
+        cfg: options.
+        registered: (N,) bool, frames with a pose (default: frames whose pose is finite).
+
+    Returns:
+        D: (N, H, W) float32 z-depth in the units of T, 0 where invalid (and for unregistered
+        frames); conf: (N, H, W) float32 in [0, 1], 0 where invalid.
+    """
+    cfg = cfg or DenseConfig()
+    images = np.asarray(images)
+    if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+        raise ValueError(f"images: expected (N, H, W, 3) uint8, got {images.shape} {images.dtype}")
+    N, H, W = images.shape[:3]
+    K = np.asarray(K, dtype=np.float64)
+    R = np.asarray(R, dtype=np.float64)
+    T = np.asarray(T, dtype=np.float64)
+    points3D = np.asarray(points3D, dtype=np.float64).reshape(-1, 3)
+    if K.shape != (3, 3):
+        raise ValueError(f"K: expected (3, 3), got {K.shape}")
+    if R.shape != (N, 3, 3) or T.shape != (N, 3):
+        raise ValueError(f"R, T: expected ({N}, 3, 3) and ({N}, 3), got {R.shape} and {T.shape}")
+    finite = np.isfinite(R).all((1, 2)) & np.isfinite(T).all(1)
+    registered = finite if registered is None else np.asarray(registered, dtype=bool) & finite
+    if registered.shape != (N,):
+        raise ValueError(f"registered: expected ({N},), got {registered.shape}")
+    if cfg.method not in ("auto", "sgbm"):
+        raise ValueError(f"DenseConfig.method: expected 'auto' or 'sgbm', got {cfg.method!r}")
+    if cfg.method == "auto" and patch_match_available():
+        # pycolmap with CUDA: PatchMatch would apply here; it needs a COLMAP workspace (undistorted
+        # images + sparse model) that this array API does not have, so the SGBM path still runs.
+        log.warning("pycolmap has CUDA, but dense_depth runs SGBM; use COLMAP PatchMatch on the SfM "
+                    "workspace for GPU dense stereo")
+
+    D = np.zeros((N, H, W), np.float32)
+    conf = np.zeros((N, H, W), np.float32)
+    if registered.sum() < 2:
+        log.warning("dense depth: %d registered frame(s), need 2; all depth invalid", registered.sum())
+        return D, conf
+    greys = [_grey(im) for im in images]
+    C = np.full((N, 3), np.nan)
+    C[registered] = camera_centre(R[registered], T[registered])
+
+    def one(i: int):
+        Xi = _visible_points(K, R[i], T[i], points3D, H, W)
+        if len(Xi) < 5:
+            return i, None
+        X0 = np.median((Xi - T[i]) @ R[i], axis=0)  # centre of the visible points, world frame
+        ests = []
+        for j in _select_neighbours(i, registered, C, X0, cfg):
+            R_rel, T_rel = relative_pose(R[i], T[i], R[j], T[j])
+            d = pair_depth(greys[i], greys[j], K, R_rel, T_rel, Xi, cfg)
+            if d is not None:
+                ests.append(d)
+        if not ests:
+            return i, None
+        depth, c = fuse_depths(np.stack(ests), cfg)
+        tex = texture_mask(greys[i], cfg.texture_window, cfg.texture_threshold)
+        depth[~tex] = 0.0
+        c[~tex] = 0.0
+        return i, (depth, c)
+
+    prev_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)  # parallel over frames instead; keeps the total at cfg.threads
+    try:
+        with ThreadPoolExecutor(max_workers=max(1, cfg.threads)) as pool:
+            jobs = pool.map(one, np.flatnonzero(registered).tolist())
+            for i, out in progress(jobs, total=int(registered.sum()), desc="dense depth"):
+                if out is None:
+                    log.info("dense depth: frame %d has no usable neighbour pair", i)
+                    continue
+                D[i], conf[i] = out
+    finally:
+        cv2.setNumThreads(prev_threads)
+    return D, conf

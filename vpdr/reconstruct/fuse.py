@@ -1,0 +1,375 @@
+"""Ground-truth point-cloud fusion of a reconstructed sequence, and TSDF integration.
+
+:func:`fuse_pointcloud` follows Sedaghat & Brox's recipe for the paper's GT clouds: merge the depth
+maps of all frames with their poses, isolate the object from the background (the ground plane found
+by RANSAC plus the vertical cylinder the cameras circle), remove outliers, sample exactly
+``n_points`` points and smooth them with a 3D Laplacian filter. Every length threshold is a
+fraction of the camera-path radius, so the same configuration works in metres (RGBD) and in SfM
+units (COLMAP).
+
+:func:`integrate_tsdf` fuses the frames into an Open3D ``VoxelBlockGrid`` (metric RGBD data) and
+extracts a surface point cloud and mesh.
+
+"Up" is unknown for reconstructions (the world frame is the first camera's): it is estimated from
+the cameras (normal of the plane of the camera centres, signed by the cameras' average "up" image
+axis) and refined by the ground plane's normal, oriented towards the cameras.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import open3d as o3d
+import open3d.core as o3c
+from tqdm import tqdm
+
+from vpdr.geometry import camera_centre, depth_to_points, invert_pose, opencv_to_colmap_intrinsics
+
+log = logging.getLogger(__name__)
+
+DEVICE = "CPU:0"
+SAMPLINGS = ("voxel_random", "fps")
+
+
+@dataclass
+class FuseConfig:
+    """Options of :func:`fuse_pointcloud`. Lengths are fractions of the camera-path radius r."""
+
+    n_points: int = 30000
+    """Points in the output cloud (the paper's 3 x 10^4)."""
+    min_confidence: float = 0.5
+    """Depth pixels with D_conf below this are not fused."""
+    pixel_stride: int = 1
+    """Back-project every k-th pixel in each direction (memory on long, large sequences)."""
+    edge_threshold: float = 0.03
+    """Drop pixels whose 3x3 neighbourhood spans a relative depth jump above this (flying pixels at
+    silhouettes, which fall between object and background)."""
+    merge_voxel: float = 0.004
+    """Voxel size (x r) of the merged cloud: points in one voxel are averaged (noise, memory)."""
+    isolate: bool = True
+    """Cut the object out of the scene (ground plane + camera cylinder); False keeps everything."""
+    plane_distance: float = 0.01
+    """RANSAC inlier distance (x r) of the ground plane."""
+    plane_iterations: int = 1000
+    """RANSAC iterations of ``segment_plane``."""
+    plane_max_tilt_deg: float = 30.0
+    """A plane is the ground only if its normal is within this angle of the camera-circle normal."""
+    plane_max_tries: int = 4
+    """Planes tried (the largest first; walls are skipped) before giving up on a ground plane."""
+    plane_margin: float = 0.02
+    """Points must be this far (x r) above the ground plane."""
+    cylinder_radius: float = 0.6
+    """Radius (x r) of the vertical cylinder around the path centre that holds the object."""
+    outlier_neighbours: int = 20
+    """Statistical outlier removal: neighbours considered ..."""
+    outlier_std_ratio: float = 2.0
+    """... and the std-dev multiple of the mean neighbour distance beyond which a point goes."""
+    sampling: str = "voxel_random"
+    """``voxel_random``: uniform choice among the voxel-merged points (density is already even);
+    ``fps``: Open3D farthest-point sampling (seconds to tens of seconds for 3e4 points)."""
+    laplacian_iterations: int = 5
+    """Passes of ``PointCloud.smooth_laplacian`` (0 = no smoothing)."""
+    laplacian_lambda: float = 0.5
+    """Step of each Laplacian pass."""
+    laplacian_knn: int = 20
+    """Neighbours of the Laplacian."""
+    seed: int = 0
+    """Seed of the random sampling."""
+
+
+@dataclass
+class TSDFConfig:
+    """Options of :func:`integrate_tsdf` (metric data; lengths in metres)."""
+
+    voxel_size: float = 0.006
+    """TSDF voxel size."""
+    trunc_voxel_multiplier: float = 4.0
+    """Truncation in voxels; keep it under the thinnest part (5 cm chair legs: 8 cm ruined them)."""
+    depth_max: float = 4.0
+    """Depth beyond this is not integrated."""
+    block_count: int = 50000
+    """Initial number of 16^3 voxel blocks (grows when needed)."""
+    weight_threshold: float = 3.0
+    """Surface voxels seen fewer times than this are not extracted."""
+
+
+def _check_fuse_inputs(D, D_conf, K, R, T):
+    D = np.asarray(D)
+    if D.ndim != 3:
+        raise ValueError(f"D: expected (N, H, W) depth, got {D.shape}")
+    N = len(D)
+    if D_conf is not None and np.shape(D_conf) != D.shape:
+        raise ValueError(f"D_conf: expected {D.shape} like D, got {np.shape(D_conf)}")
+    K = np.asarray(K, np.float64)
+    if K.shape == (3, 3):
+        K = np.broadcast_to(K, (N, 3, 3))
+    for name, a, tail in (("K", K, (3, 3)), ("R", R, (3, 3)), ("T", T, (3,))):
+        if np.shape(a) != (N, *tail):
+            raise ValueError(f"{name}: expected {(N, *tail)} for {N} depth maps, got {np.shape(a)}")
+    if N < 2:
+        raise ValueError(f"D: need at least 2 frames to fuse, got {N}")
+    return D, K, np.asarray(R, np.float64), np.asarray(T, np.float64)
+
+
+def edge_mask(depth: np.ndarray, threshold: float) -> np.ndarray:
+    """(H, W) bool: pixels whose 3x3 window spans a relative depth jump above ``threshold``."""
+    d = np.asarray(depth, np.float32)
+    valid = d > 0
+    k = np.ones((3, 3), np.uint8)
+    dmax = cv2.dilate(np.where(valid, d, np.float32(0)), k)
+    dmin = cv2.erode(np.where(valid, d, np.float32(1e30)), k)  # holes do not make edges
+    return valid & (dmax - dmin > threshold * d)
+
+
+def camera_frame_of_path(R, T):
+    """Centre, up direction and radius of the circle the cameras move on.
+
+    Up is the normal of the least-squares plane of the camera centres, signed so that it points
+    against the cameras' mean image-down axis (cameras are held upright). The centre and radius
+    come from an algebraic (Kasa) circle fit in that plane, which is exact for partial arcs (the
+    mean of the centres of a 270 deg arc is 0.3 r off the circle's centre).
+
+    Args:
+        R: (N, 3, 3), T: (N, 3) world-to-camera poses.
+
+    Returns:
+        dict: ``centre`` (3,), ``up`` (3,) unit, ``radius`` float, ``C`` (N, 3) camera centres.
+    """
+    C = camera_centre(R, T)
+    mu = C.mean(0)
+    _, S, Vt = np.linalg.svd(C - mu)
+    up = Vt[2]
+    down_axes = R[:, 1, :]  # camera y axes (image down) in world coordinates
+    if np.dot(up, down_axes.mean(0)) > 0:
+        up = -up
+    e1, e2 = Vt[0], Vt[1]
+    x, y = (C - mu) @ e1, (C - mu) @ e2
+    # Kasa fit: x^2 + y^2 = 2 a x + 2 b y + c (linear least squares; hand-written, no library fits).
+    A = np.stack([2 * x, 2 * y, np.ones_like(x)], axis=1)
+    sol, *_ = np.linalg.lstsq(A, x**2 + y**2, rcond=None)
+    a, b, c = sol
+    r2 = c + a**2 + b**2
+    if len(C) >= 3 and r2 > 0 and np.isfinite(r2) and S[1] > 1e-6 * max(S[0], 1e-30):
+        centre = mu + a * e1 + b * e2
+        radius = float(np.sqrt(r2))
+    else:  # collinear cameras: no circle
+        centre = mu
+        radius = float(np.median(np.linalg.norm(C - mu, axis=1)))
+    return {"centre": centre, "up": up, "radius": max(radius, 1e-12), "C": C}
+
+
+def _merge_depth(D, D_conf, K, R, T, cfg: FuseConfig, voxel: float):
+    """Back-project all frames into the world and voxel-merge; returns (M, 3) float64."""
+    Rc, Tc = invert_pose(R, T)  # camera-to-world
+    s = max(1, int(cfg.pixel_stride))
+    merged = o3d.geometry.PointCloud()
+    batch: list[np.ndarray] = []
+    n_batch = 0
+    for i in tqdm(range(len(D)), desc="fuse: merge depth", disable=not sys.stderr.isatty()):
+        d = np.asarray(D[i], np.float64)
+        valid = np.isfinite(d) & (d > 0)
+        if D_conf is not None:
+            valid &= np.asarray(D_conf[i]) >= cfg.min_confidence
+        if cfg.edge_threshold > 0:
+            valid &= ~edge_mask(np.where(valid, d, 0.0), cfg.edge_threshold)
+        X = depth_to_points(np.where(valid, d, 0.0), K[i])[::s, ::s][valid[::s, ::s]]
+        if len(X):
+            batch.append(X @ Rc[i].T + Tc[i])
+            n_batch += len(X)
+        if n_batch > 3_000_000 or (i == len(D) - 1 and batch):
+            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(batch + [np.asarray(merged.points)])))
+            merged = pc.voxel_down_sample(voxel)
+            batch, n_batch = [], 0
+    return np.asarray(merged.points)
+
+
+def _ground_plane(pcd, path, r, cfg: FuseConfig):
+    """Largest plane whose normal is near ``up``, oriented towards the cameras; or None."""
+    rest = pcd
+    for _ in range(cfg.plane_max_tries):
+        if len(rest.points) < 100:
+            return None
+        model, inl = rest.segment_plane(cfg.plane_distance * r, 3, cfg.plane_iterations)
+        n = np.asarray(model[:3], np.float64)
+        d = float(model[3])
+        norm = np.linalg.norm(n)
+        n, d = n / norm, d / norm
+        if np.mean(path["C"] @ n + d) < 0:  # cameras above the plane
+            n, d = -n, -d
+        tilt = np.degrees(np.arccos(np.clip(abs(n @ path["up"]), -1, 1)))
+        if tilt <= cfg.plane_max_tilt_deg and n @ path["up"] > 0:
+            return n, d, len(inl)
+        rest = rest.select_by_index(inl, invert=True)
+    return None
+
+
+def fuse_pointcloud(D, D_conf, K, R, T, cfg: FuseConfig | None = None):
+    """Fuse a sequence's depth maps into the object's ground-truth point cloud.
+
+    Args:
+        D: (N, H, W) z-depth, metres or SfM units, 0 = invalid.
+        D_conf: (N, H, W) confidence in [0, 1] (or None: every valid pixel is trusted).
+        K: (N, 3, 3) or (3, 3) OpenCV intrinsics.
+        R: (N, 3, 3), T: (N, 3) world-to-camera poses (units of D).
+        cfg: options (defaults: :class:`FuseConfig`).
+
+    Returns:
+        (points (n_points, 3) float64 in the world frame and units of the poses, info dict with
+        ``up`` (3,), ``centre`` (3,), ``path_radius``, ``plane`` (a, b, c, d) or None, point counts per
+        stage (``n_merged``, ``n_isolated``, ``n_inliers``), ``with_replacement`` and ``timings``).
+
+    Raises:
+        ValueError: shapes, or no valid depth left to fuse.
+    """
+    cfg = cfg or FuseConfig()
+    if cfg.sampling not in SAMPLINGS:
+        raise ValueError(f"FuseConfig.sampling must be one of {SAMPLINGS}, got {cfg.sampling!r}")
+    D, K, R, T = _check_fuse_inputs(D, D_conf, K, R, T)
+    timings = {}
+    t = time.perf_counter()
+    path = camera_frame_of_path(R, T)
+    r = path["radius"]
+    pts = _merge_depth(D, D_conf, K, R, T, cfg, cfg.merge_voxel * r)
+    timings["merge"] = time.perf_counter() - t
+    info = {"path_radius": r, "centre": path["centre"], "up": path["up"], "plane": None,
+            "n_merged": len(pts)}
+    if len(pts) == 0:
+        raise ValueError("fuse_pointcloud: no valid depth to fuse (all zero, or below min_confidence)")
+
+    t = time.perf_counter()
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    if cfg.isolate:
+        o3d.utility.random.seed(cfg.seed)  # RANSAC
+        plane = _ground_plane(pcd, path, r, cfg)
+        up, centre = path["up"], path["centre"]
+        keep = np.ones(len(pts), bool)
+        if plane is None:
+            log.warning("fuse_pointcloud: no ground plane found; isolating the object by the cylinder only")
+        else:
+            n, d, n_inl = plane
+            up = n
+            info["plane"] = np.array([*n, d])
+            info["n_plane_inliers"] = n_inl
+            keep &= pts @ n + d > cfg.plane_margin * r
+        rel = pts - centre
+        horiz = rel - np.outer(rel @ up, up)
+        keep &= np.linalg.norm(horiz, axis=1) < cfg.cylinder_radius * r
+        info["up"] = up
+        pcd = pcd.select_by_index(np.flatnonzero(keep))
+    info["n_isolated"] = len(pcd.points)
+    if len(pcd.points) < cfg.outlier_neighbours + 1:
+        raise ValueError(f"fuse_pointcloud: only {len(pcd.points)} points left after isolating the object "
+                         f"(cylinder radius {cfg.cylinder_radius} x path radius {r:.3g}); is the object at "
+                         "the centre of the camera path?")
+    pcd, _ = pcd.remove_statistical_outlier(cfg.outlier_neighbours, cfg.outlier_std_ratio)
+    info["n_inliers"] = len(pcd.points)
+    timings["isolate"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    M = len(pcd.points)
+    info["with_replacement"] = M < cfg.n_points
+    if M < cfg.n_points:
+        log.warning("fuse_pointcloud: %d points available for %d samples; sampling with replacement "
+                    "(lower merge_voxel for a denser cloud)", M, cfg.n_points)
+    if cfg.sampling == "fps" and M > cfg.n_points:
+        pcd = pcd.farthest_point_down_sample(cfg.n_points)
+    else:
+        rng = np.random.default_rng(cfg.seed)
+        idx = rng.choice(M, cfg.n_points, replace=M < cfg.n_points)
+        pcd = pcd.select_by_index(np.sort(idx))
+    timings["sample"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    if cfg.laplacian_iterations > 0:
+        pcd = pcd.smooth_laplacian(cfg.laplacian_iterations, cfg.laplacian_lambda, cfg.laplacian_knn)
+    timings["laplacian"] = time.perf_counter() - t
+    info["timings"] = timings
+    out = np.asarray(pcd.points, dtype=np.float64)
+    log.info("fuse_pointcloud: %d merged -> %d isolated -> %d inliers -> %d points (r = %.3g)",
+             info["n_merged"], info["n_isolated"], info["n_inliers"], len(out), r)
+    return out, info
+
+
+def write_ply(path, points: np.ndarray) -> None:
+    """Write an (n, 3) point cloud as binary PLY via Open3D, atomically (temporary name, rename)."""
+    points = np.asarray(points, np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"points: expected (n, 3), got {points.shape}")
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.ply")
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    if not o3d.io.write_point_cloud(str(tmp), pcd, write_ascii=False):
+        raise OSError(f"{path}: could not write PLY")
+    os.replace(tmp, path)
+
+
+def read_ply(path) -> np.ndarray:
+    """Read a PLY point cloud as (n, 3) float64 (ValueError if missing or empty)."""
+    pcd = o3d.io.read_point_cloud(str(path))
+    if len(pcd.points) == 0:
+        raise ValueError(f"{path}: missing, unreadable or empty point cloud")
+    return np.asarray(pcd.points, np.float64)
+
+
+def integrate_tsdf(depths, K, R, T, colors=None, cfg: TSDFConfig | None = None):
+    """Fuse metric depth maps into a TSDF ``VoxelBlockGrid`` (CPU:0) and extract its surface.
+
+    Args:
+        depths: (N, H, W) float32 z-depth in metres, 0 = hole.
+        K: (3, 3) or (N, 3, 3) OpenCV intrinsics (converted to Open3D's +0.5 pixel centres here).
+        R: (N, 3, 3), T: (N, 3) world-to-camera poses, metres.
+        colors: optional (N, H, W, 3) uint8; without colour a constant grey is integrated (a
+            depth-only grid cannot ``extract_point_cloud``).
+        cfg: options (defaults: :class:`TSDFConfig`).
+
+    Returns:
+        dict: ``points`` (P, 3) float64 and ``normals`` (P, 3) of the zero level set, ``vertices``
+        (V, 3), ``triangles`` (F, 3) of the marching-cubes mesh, ``seconds_per_frame``.
+    """
+    cfg = cfg or TSDFConfig()
+    depths = np.asarray(depths, np.float32)
+    if depths.ndim != 3:
+        raise ValueError(f"depths: expected (N, H, W) metres, got {depths.shape}")
+    N, H, W = depths.shape
+    K = np.asarray(K, np.float64)
+    if K.shape == (3, 3):
+        K = np.broadcast_to(K, (N, 3, 3))
+    for name, a, tail in (("K", K, (3, 3)), ("R", R, (3, 3)), ("T", T, (3,))):
+        if np.shape(a) != (N, *tail):
+            raise ValueError(f"{name}: expected {(N, *tail)}, got {np.shape(a)}")
+    if colors is not None and np.shape(colors) != (N, H, W, 3):
+        raise ValueError(f"colors: expected {(N, H, W, 3)}, got {np.shape(colors)}")
+    dev = o3c.Device(DEVICE)
+    vbg = o3d.t.geometry.VoxelBlockGrid(("tsdf", "weight", "color"), (o3c.float32, o3c.float32, o3c.float32),
+                                        ((1,), (1,), (3,)), cfg.voxel_size, 16, cfg.block_count, dev)
+    trunc = cfg.trunc_voxel_multiplier
+    grey = np.full((H, W, 3), 0.5, np.float32)
+    t0 = time.perf_counter()
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        for i in tqdm(range(N), desc="tsdf: integrate", disable=not sys.stderr.isatty()):
+            # VoxelBlockGrid.integrate puts pixel centres at +0.5 (FACTS: 2.6-3.2 mm error otherwise).
+            intr = o3c.Tensor(opencv_to_colmap_intrinsics(np.array(K[i])), o3c.float64)
+            ext = np.eye(4)
+            ext[:3, :3], ext[:3, 3] = R[i], T[i]
+            ext = o3c.Tensor(ext, o3c.float64)
+            depth = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depths[i][..., None]), device=dev))
+            col = grey if colors is None else np.asarray(colors[i], np.float32) / 255.0
+            # Float depth needs float colour.
+            color = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(col), device=dev))
+            blocks = vbg.compute_unique_block_coordinates(depth, intr, ext, 1.0, cfg.depth_max, trunc)
+            vbg.integrate(blocks, depth, color, intr, intr, ext, 1.0, cfg.depth_max, trunc)
+        spf = (time.perf_counter() - t0) / N
+        pcd = vbg.extract_point_cloud(cfg.weight_threshold)
+        mesh = vbg.extract_triangle_mesh(cfg.weight_threshold)
+    out = {"points": pcd.point.positions.numpy().astype(np.float64), "seconds_per_frame": spf}
+    out["normals"] = pcd.point.normals.numpy().astype(np.float64) if "normals" in pcd.point else None
+    out["vertices"] = mesh.vertex.positions.numpy().astype(np.float64)
+    out["triangles"] = mesh.triangle.indices.numpy().astype(np.int64)
+    return out

@@ -1,0 +1,1 @@
+def write_oracle_store(*a, **k): raise NotImplementedError

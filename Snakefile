@@ -11,6 +11,7 @@ configfile: "config.yaml"
 include: "workflow/rules/common.smk"
 include: "workflow/rules/synth.smk"
 include: "workflow/rules/oracle.smk"
+include: "workflow/rules/reconstruct.smk"
 
 
 rule all:

@@ -82,10 +82,14 @@ def _field_docs(cls) -> dict[str, str]:
                 body += " " + lines[j].strip()
             doc = body[: body.index(q)]
         elif i in comments and not s.startswith("#"):
-            doc = comments[i]
+            doc, j = comments[i], i + 1
+            while j <= len(lines) and lines[j - 1].strip().startswith("#   "):  # continued comment
+                doc += " " + lines[j - 1].strip().lstrip("#").strip()
+                j += 1
         else:
             above, j = [], i - 1
-            while j >= 1 and lines[j - 1].strip().startswith("#"):
+            while j >= 1 and lines[j - 1].strip().startswith("#") \
+                    and not lines[j - 1].strip().startswith("#   "):
                 above.insert(0, lines[j - 1].strip().lstrip("#").strip())
                 j -= 1
             doc = " ".join(above)
@@ -158,7 +162,7 @@ def build_config_schema(base_path) -> dict:
         cls = stage_class(section)
         doc = (inspect.getdoc(cls) or "").split("\n")[0]
         schema["$defs"][section] = dataclass_schema(cls, f"{doc} ({target.replace(':', '.')})")
-        schema["properties"][section] = {"$ref": f"#/$defs/{section}"}
+        schema["properties"][section] = {"$ref": f"#/$defs/{section}", "default": {}}
     return schema
 
 

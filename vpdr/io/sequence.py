@@ -83,7 +83,8 @@ def read_intrinsics(path) -> dict:
     try:
         d = json.loads(path.read_text())
     except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: intrinsics file missing; write {{width, height, fx, fy, cx, cy}}") from None
+        raise FileNotFoundError(
+            f"{path}: intrinsics file missing; write {{width, height, fx, fy, cx, cy}}") from None
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: not valid JSON ({e})") from e
     for key in ("width", "height", "fx", "fy", "cx", "cy"):

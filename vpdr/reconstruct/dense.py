@@ -120,7 +120,8 @@ def pair_depth(grey_ref: np.ndarray, grey_src: np.ndarray, K: np.ndarray, R_rel:
         e = e[:2] / e[2]
         if -0.25 * W < e[0] < 1.25 * W and -0.25 * H < e[1] < 1.25 * H:
             return None
-    R1, R2, P1, P2, _, _, _ = cv2.stereoRectify(K, None, K, None, (W, H), R_rel, T_rel, flags=0, alpha=0.5)
+    R1, R2, P1, P2, _, _, _ = cv2.stereoRectify(K, None, K, None, (W, H), R_rel, T_rel.reshape(3, 1), flags=0,
+                                                alpha=0.5)
     vertical = abs(P2[1, 3]) > abs(P2[0, 3])
     a = 1 if vertical else 0  # image axis along which the epipolar lines run
     f = P1[a, a]

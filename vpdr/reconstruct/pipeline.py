@@ -221,3 +221,49 @@ def quality_report(json_files, out_csv) -> pd.DataFrame:
     Path(out_csv).parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(out_csv, index=False)
     return df
+
+
+def fuse_store_cloud(store_path, out_ply, cfg, ground_truth=None) -> dict:
+    """Ground-truth point cloud of one reconstructed sequence (issue: merge depth, isolate the
+    object, 3*10^4 points, Laplacian filter) -> PLY, in the store's world frame and units.
+
+    With ground truth (synthetic data), the cloud's accuracy (median distance of fused points to
+    the GT mesh, after moving the cloud into the GT frame with the cameras' Sim(3) alignment)
+    and completeness are returned relative to the object size.
+    """
+    from vpdr.reconstruct.fuse import fuse_pointcloud, write_ply
+
+    s = open_store(store_path)
+    if len(s) < 2:
+        raise ValueError(f"{store_path}: no reconstructed frames to fuse ({s.attrs['quality'].get('failure')})")
+    P = s.poses()
+    pts, info = fuse_pointcloud(s["D"][...], s["D_conf"][...], P["K"], P["R"], P["T"], cfg)
+    write_ply(out_ply, pts)
+    out = {"n_points": len(pts), "path_radius": float(info["path_radius"])}
+    if ground_truth is not None:
+        out.update(cloud_errors_against_ground_truth(pts, P, ground_truth, metric=s.metric_scale))
+    return out
+
+
+def cloud_errors_against_ground_truth(pts, poses: dict, ground_truth, metric: bool) -> dict:
+    """Accuracy / completeness of a fused cloud against the GT mesh, relative to the object size."""
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    from vpdr.geometry import align_poses_sim3
+
+    gt_dir = Path(ground_truth)
+    gt = seqio.read_cameras(gt_dir / seqio.CAMERAS)
+    idx = poses["frame_ids"]
+    al = align_poses_sim3(poses["R"], poses["T"], gt["R"][idx], gt["T"][idx], with_scale=not metric)
+    X = al["s"] * pts @ al["R_a"].T + al["t"]  # into the GT (canonical) frame, metres
+    mesh = o3d.t.io.read_triangle_mesh(str(gt_dir / seqio.MESH))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(mesh)
+    dist = scene.compute_distance(o3d.core.Tensor(X.astype(np.float32))).numpy()
+    gt_pts = np.asarray(o3d.io.read_point_cloud(str(gt_dir / seqio.POINTS)).points)
+    size = float(np.linalg.norm(gt_pts.max(0) - gt_pts.min(0)))
+    d_gt, _ = cKDTree(X).query(gt_pts, k=1)
+    return {"cloud_accuracy_med_rel": float(np.median(dist) / size),
+            "cloud_completeness_med_rel": float(np.median(d_gt) / size),
+            "object_size": size}

@@ -25,7 +25,7 @@ class SynthConfig:
     arc_deg: tuple[float, float] = (270.0, 360.0)  # azimuth covered by the path (360 = full circle)
     elevation_deg: tuple[float, float] = (10.0, 40.0)  # camera elevation above the object centre
     elevation_wobble_deg: float = 5.0  # amplitude of the slow elevation change along the path
-    radius: tuple[float, float] = (1.1, 1.5)  # path radius in object sizes (bounding-box diagonals)
+    radius: tuple[float, float] = (0.95, 1.35)  # path radius in object sizes (bounding-box diagonals)
     radius_wobble: float = 0.08  # relative amplitude of the slow radius change along the path
     position_jitter: float = 0.01  # per-frame camera position noise, std in path radii
     target_jitter: float = 0.02  # per-frame look-at target noise, std in object sizes
@@ -58,7 +58,7 @@ class SynthConfig:
     # --- single-image test set (Pascal3D stand-in) ---------------------------------------------
     test_height: int = 96  # crop height after resizing; the crop aspect is test_height / test_width
     test_width: int = 128  # crop width after resizing
-    test_focal: float = 240.0  # focal of the network's standard intrinsics K_std at the crop size (px)
+    test_focal: float = 200.0  # focal of the network's standard intrinsics K_std at the crop size (px)
     test_render_height: int = 240  # full image rendered before cropping
     test_render_width: int = 320
     test_fov_deg: tuple[float, float] = (35.0, 70.0)  # horizontal field of view of the full image

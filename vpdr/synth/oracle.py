@@ -1,1 +1,101 @@
-def write_oracle_store(*a, **k): raise NotImplementedError
+"""Oracle stores: a synthetic sequence's ground truth written in the reconstruction store schema.
+
+A real reconstruction fixes its own per-sequence gauge: COLMAP an arbitrary rigid frame and
+scale, RGBD tracking an arbitrary rigid frame in metres. The oracle mimics that: with one
+seeded random rigid ``h = (R_h, t_h)`` and (RGB only) a scale ``lambda``, store coordinates
+``y`` relate to canonical ones by ``x = R_h (y / lambda) + t_h``, so every pose becomes
+
+    R' = R R_h,    T' = lambda (R t_h + T),    D' = lambda D.
+
+``quality["oracle_gauge"]`` holds ``R_h``, ``t_h`` and ``lambda`` so that tests (and oracle
+experiments) can undo it: ``R = R' R_h^T``, ``T = T' / lambda - R t_h``.
+"""
+
+from __future__ import annotations
+
+import logging
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from vpdr.geometry.rotation import random_rotation
+from vpdr.io import sequence as seqio
+from vpdr.io.store import SequenceData, write_store
+
+log = logging.getLogger(__name__)
+
+MODALITIES = ("rgb", "rgbd")
+
+
+def oracle_gauge(category: str, sequence: str, modality: str, seed: int,
+                 scale_range: tuple[float, float] = (0.2, 5.0), translation_std: float = 2.0) -> dict:
+    """The random gauge of one sequence's oracle store (deterministic in its arguments).
+
+    Returns:
+        dict ``R_h`` (3, 3), ``t_h`` (3,) metres, ``lambda`` (log-uniform in ``scale_range`` for
+        ``rgb``, 1 for ``rgbd``).
+    """
+    if modality not in MODALITIES:
+        raise ValueError(f"modality: expected one of {MODALITIES}, got {modality!r}")
+    key = [int(seed), zlib.crc32(category.encode()), zlib.crc32(sequence.encode()), 7]
+    rng = np.random.default_rng(np.random.SeedSequence(key))
+    R_h = random_rotation(rng)
+    t_h = rng.normal(0.0, translation_std, 3)
+    lam = float(np.exp(rng.uniform(*np.log(scale_range)))) if modality == "rgb" else 1.0
+    return {"R_h": R_h, "t_h": t_h, "lambda": lam}
+
+
+def write_oracle_store(seq_dir, gt_dir, store_path, category: str, sequence: str, modality: str, seed: int,
+                       scale_range: tuple[float, float] = (0.2, 5.0), translation_std: float = 2.0) -> Path:
+    """Write the ground truth of one sequence as a vpdr.io store in a random gauge.
+
+    Args:
+        seq_dir: the sequence folder (``rgb/``, ``intrinsics.json``); images come from ``rgb/``.
+        gt_dir: its ground-truth folder (``cameras.npz``, ``frames.npz``).
+        store_path: the ``.zarr`` store to write (replaced atomically).
+        category, sequence: names recorded in the store.
+        modality: ``rgb`` (units ``sfm-units``, random scale) or ``rgbd`` (``metres``).
+        seed: global seed (the gauge also depends on category and sequence).
+        scale_range: range of the log-uniform ``lambda`` (rgb only).
+        translation_std: std of ``t_h`` in metres.
+
+    Returns:
+        The store path. D is the clean GT z-depth in the gauge's units (0 = no surface),
+        D_conf = 1 on valid pixels, masks = object masks, source ``ground-truth``.
+    """
+    seq_dir, gt_dir = Path(seq_dir), Path(gt_dir)
+    g = oracle_gauge(category, sequence, modality, seed, scale_range, translation_std)
+    R_h, t_h, lam = g["R_h"], g["t_h"], g["lambda"]
+    cams = seqio.read_cameras(gt_dir / seqio.CAMERAS)
+    frames = seqio.read_gt_frames(gt_dir / seqio.FRAMES)
+    intr = seqio.read_intrinsics(seq_dir / seqio.INTRINSICS)
+    files = seqio.list_frames(seq_dir / seqio.RGB_DIR)
+    ids = cams["frame_ids"]
+    if len(files) != len(ids) or len(frames["depth"]) != len(ids):
+        raise ValueError(f"{seq_dir}: {len(files)} rgb frames, {len(frames['depth'])} GT depth maps and "
+                         f"{len(ids)} GT cameras; expected equal counts")
+    if not np.allclose(cams["K"], intr["K"]):
+        raise ValueError(f"{seq_dir}: intrinsics.json disagrees with {gt_dir / seqio.CAMERAS}")
+    images = np.stack([seqio.read_rgb(files[i]) for i in ids])
+    R, T = cams["R"], cams["T"]
+    R2 = R @ R_h
+    T2 = lam * ((R @ t_h[:, None])[..., 0] + T)
+    D = (frames["depth"] * lam).astype(np.float32)
+    data = SequenceData(
+        K=cams["K"], R=R2, T=T2, D=D, D_conf=(D > 0).astype(np.float32), images=images,
+        frame_ids=ids.astype(np.int64), category=category, sequence=sequence, source="ground-truth",
+        units="sfm-units" if modality == "rgb" else "metres",
+        quality={
+            "registered_fraction": 1.0,
+            "modality": modality,
+            "oracle_gauge": {
+                "R_h": R_h.tolist(), "t_h": t_h.tolist(), "lambda": lam,
+                "definition": "canonical x = R_h (y / lambda) + t_h; R' = R R_h, T' = lambda (R t_h + T), "
+                              "D' = lambda D",
+            },
+        },
+        masks=frames["mask"].astype(bool),
+    )
+    log.info("%s/%s: oracle store (%s, lambda %.3f), %d frames", category, sequence, modality, lam, len(ids))
+    return write_store(store_path, data)

@@ -160,6 +160,11 @@ def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_imag
                 Rr = so3_exp(np.array([0.0, 0.0, np.deg2rad(rng.normal(0.0, cfg.roll_jitter_deg))]))
                 R, T = Rr @ R, Rr @ T
                 K = intrinsics_from_fov(Wr, Hr, fov)
+                lo, hi = inst.bbox  # cheap check before rendering: bounding box inside the image
+                corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), -1).reshape(-1, 3)
+                uvc, _ = project(K, transform_points(R, T, corners))
+                if uvc.min() < 1 or uvc[:, 0].max() > Wr - 2 or uvc[:, 1].max() > Hr - 2:
+                    continue
                 scene = build_scene(inst, cfg, rng, dist, float(eye[2]))
                 out = scene.render(K, R, T, Hr, Wr, rng, cfg.rgb_noise_std)
                 m = out["mask"]

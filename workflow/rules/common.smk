@@ -88,8 +88,32 @@ def oracle_stores(category):
     return [f"results/stores/oracle/{category}/{s}.zarr" for s in sequences(category)]
 
 
+def has_ground_truth():
+    return config["data"]["source"] == "synthetic"
+
+
+def reconstruct_inputs(wildcards):
+    return {"frames": f"results/frames/{wildcards.category}/{wildcards.sequence}",
+            "sequence": sequence_dir(wildcards)}
+
+
+def assess_inputs(wildcards):
+    inputs = {"store": f"results/stores/recon/{wildcards.category}/{wildcards.sequence}.zarr"}
+    if has_ground_truth():
+        inputs["ground_truth"] = ground_truth_dir(wildcards)
+    return inputs
+
+
+def fuse_inputs(wildcards):
+    return assess_inputs(wildcards)
+
+
+def quality_files():
+    return [f"results/reconstruction/{c}/{s}.json" for c in CATEGORIES for s in sequences(c)]
+
+
 def all_targets():
-    targets = []
+    targets = ["results/reconstruction/quality.csv"]
     for c in CATEGORIES:
         targets += oracle_stores(c)
         if config["data"]["source"] == "synthetic":

@@ -32,7 +32,7 @@ demo: setup
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(SNAKEMAKE) --lint
-	$(SNAKEMAKE) -n -q $(TARGET)
+	$(SNAKEMAKE) -n $(TARGET) --quiet all
 
 test: lint
 	$(VENV)/bin/pytest -q

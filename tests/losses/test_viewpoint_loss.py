@@ -100,11 +100,12 @@ def test_rotation_loss_gradient_is_finite_at_and_near_identity_and_pi(angle, rng
     axis /= np.linalg.norm(axis)
     R_rel = _t(random_rotation(rng))
     R_hat = _t(so3_exp(axis * angle)) @ R_rel
-    # through the network's 6D parametrization, as in training
-    x = torch.cat([R_hat[:, 0], R_hat[:, 1]]).requires_grad_(True)
-    loss = rotation_loss(rotation_6d_to_matrix(x)[None], R_rel[None]).sum()
-    (g,) = torch.autograd.grad(loss, x)
-    assert torch.isfinite(g).all()
+    # through the network's 6D parametrization, as in training (float64 and float32)
+    for dtype in (torch.float64, torch.float32):
+        x = torch.cat([R_hat[:, 0], R_hat[:, 1]]).to(dtype).requires_grad_(True)
+        loss = rotation_loss(rotation_6d_to_matrix(x)[None], R_rel[None].to(dtype)).sum()
+        (g,) = torch.autograd.grad(loss, x)
+        assert torch.isfinite(g).all()
     # and through the angle itself: d l_R / d theta = sqrt(2) inside (0, pi), 0 at the identity
     theta = torch.tensor(angle, dtype=torch.float64, requires_grad=True)
     Rt = so3_exp(torch.as_tensor(axis) * theta) @ R_rel

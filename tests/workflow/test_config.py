@@ -42,7 +42,7 @@ def test_snakemake_refuses_a_bad_key_before_any_job(tmp_path):
     cfg = load("config.yaml")
     cfg["categories"]["chair"]["n_train_sequence"] = 2
     bad.write_text(yaml.safe_dump(cfg))
-    r = subprocess.run([SNAKEMAKE, "-n", "-q", "--configfile", str(bad)], cwd=REPO,
+    r = subprocess.run([SNAKEMAKE, "-n", "--quiet", "all", "--configfile", str(bad)], cwd=REPO,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode != 0
     assert "categories.chair" in r.stderr + r.stdout

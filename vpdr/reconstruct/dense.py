@@ -51,7 +51,8 @@ class DenseConfig:
     disparity_margin: float = 0.2
     max_disparities: int = 256
     # Fusion: an estimate agrees when within `consistency` relative depth of the median; a pixel
-    # is valid when at least `min_consistent` estimates agree (fewer if fewer neighbours exist).
+    # is valid when at least `min_consistent` estimates agree (all of them where fewer exist) and
+    # the agreeing ones are a majority of the pixel's estimates.
     consistency: float = 0.01
     min_consistent: int = 2
     # Textureless pixels are invalid: grey-level standard deviation (0-255 scale) in a
@@ -213,7 +214,8 @@ def fuse_depths(depths: np.ndarray, cfg: DenseConfig) -> tuple[np.ndarray, np.nd
 
     Returns:
         depth (H, W) float32 (0 = invalid): mean of the estimates within ``cfg.consistency``
-        relative depth of their median; conf (H, W) float32 in [0, 1]: the fraction of the k
+        relative depth of their median (valid where ``min(cfg.min_consistent, n)`` of the pixel's
+        n estimates agree and form a majority); conf (H, W) float32 in [0, 1]: the fraction of the k
         neighbours that agree (0 where invalid).
     """
     k = len(depths)
@@ -227,8 +229,10 @@ def fuse_depths(depths: np.ndarray, cfg: DenseConfig) -> tuple[np.ndarray, np.nd
     med[any_] = np.nanmedian(depths[:, any_], axis=0)
     agree = have & (np.abs(np.nan_to_num(depths) - med[None]) <= cfg.consistency * med[None])
     n_ok = agree.sum(0)
-    need = min(cfg.min_consistent, k)
-    valid = (n_ok >= need) & any_
+    # at least min_consistent agreeing estimates where that many exist, and always a majority
+    # (two estimates that disagree give nothing; a lone estimate passed SGBM's left-right check)
+    need = np.minimum(cfg.min_consistent, cnt)
+    valid = (n_ok >= need) & (2 * n_ok > cnt) & any_
     depth = np.where(agree, np.nan_to_num(depths), 0.0).sum(0) / np.maximum(n_ok, 1)
     depth = np.where(valid, depth, 0.0).astype(np.float32)
     conf = np.where(valid, n_ok / k, 0.0).astype(np.float32)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import logging
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -111,7 +110,6 @@ def reconstruct_rgb(frames_dir, store_path, work_dir, category: str, sequence: s
         K=np.repeat(Kr[None], reg.sum(), 0), R=res.R[reg], T=res.T[reg], D=D.astype(np.float32),
         D_conf=conf.astype(np.float32), images=images[reg], frame_ids=source_frames[reg],
         category=category, sequence=sequence, source="colmap", units="sfm-units", quality=q))
-    shutil.rmtree(work_dir, ignore_errors=True)
     return q
 
 

@@ -1,0 +1,88 @@
+"""The renderer: pixel-centre convention, z-depth, visibility of mesh points, SIFT texture."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from vpdr.geometry import intrinsics_matrix, look_at
+from vpdr.synth import SynthConfig
+from vpdr.synth.generate import intrinsics_from_fov, make_instance_for
+from vpdr.synth.path import walkaround
+from vpdr.synth.scene import build_scene
+from vpdr.synth.shapes import sample_surface_points
+
+
+def _scene(cat="car", **kw):
+    cfg = SynthConfig(**kw)
+    inst = make_instance_for(cat, "train", 5, 1)
+    return cfg, inst, build_scene(inst, cfg, np.random.default_rng(0), 1.2 * inst.size, 2.0)
+
+
+def test_floor_depth_is_z_depth_at_integer_pixel_centres():
+    _, inst, sc = _scene(n_clutter=0)
+    H, W = 61, 81
+    K = intrinsics_matrix(70.0, 72.0, 40.3, 29.6)
+    eye = np.array([9.0, 3.0, 2.5])  # looking down at the floor far from the object
+    R, T = look_at(eye, np.array([14.0, 8.0, 0.0]))
+    out = sc.render(K, R, T, H, W)
+    floor = out["geometry"] == 1
+    assert floor.mean() > 0.5
+    v, u = np.nonzero(floor)
+    d = (np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u, float)], 1)) @ R
+    z_expected = -eye[2] / d[:, 2]  # ray parameter at z = 0 with unit camera-z direction = z-depth
+    np.testing.assert_allclose(out["depth"][floor], z_expected, rtol=2e-6)
+    # a half-pixel shift would be ~100x larger than the tolerance
+    dz = np.abs(np.diff(out["depth"], axis=0))[floor[1:] & floor[:-1]]
+    assert np.median(dz) / np.median(out["depth"][floor]) > 1e-3
+
+
+def test_surface_points_project_to_the_pixel_that_renders_them():
+    """Look at surface points from outside: each lands on the (integer) principal point, where
+    the rendered z-depth equals its distance and the mask is set."""
+    for cat in ("car", "chair"):
+        _, inst, sc = _scene(cat, n_clutter=0)
+        rng = np.random.default_rng(1)
+        pts, nrm = sample_surface_points(inst, 40, rng)
+        H, W = 41, 61
+        K = intrinsics_matrix(50.0, 50.0, 30.0, 20.0)  # integer principal point
+        good = tried = 0
+        for X, n in zip(pts, nrm, strict=True):
+            up = np.array([0.0, 0.0, 1.0])
+            view = n + 0.5 * up if abs(n[2]) < 0.9 else n + 0.5 * np.array([1.0, 0.3, 0.0])
+            eye = X + 1.3 * inst.size * view / np.linalg.norm(view)
+            if eye[2] < 0.05:  # e.g. a car's underside: only visible from below the floor
+                continue
+            tried += 1
+            R, T = look_at(eye, X)
+            out = sc.render(K, R, T, H, W)
+            z = np.linalg.norm(eye - X)
+            dz = out["depth"][20, 30] - z
+            seen = abs(dz) < 1e-4 * z and out["mask"][20, 30]
+            good += seen
+            # otherwise something else is in front (a chair's other legs), never a near miss
+            assert seen or dz < -0.01 * inst.size, f"{cat}: depth off by {dz:.5f} m at {X}"
+        assert tried >= 20
+        assert good >= 0.6 * tried, f"{cat}: {good} of {tried} surface points seen where expected"
+
+
+def test_frames_have_many_sift_keypoints_on_object_and_background():
+    for cat in ("car", "chair"):
+        cfg = SynthConfig()
+        inst = make_instance_for(cat, "train", 0, 0)
+        path = walkaround(np.random.default_rng(2), cfg, inst.centre, inst.size)
+        sc = build_scene(inst, cfg, np.random.default_rng(3), path["radius_mean"], float(path["eye"][:, 2].max()))
+        K = intrinsics_from_fov(cfg.width, cfg.height, cfg.fov_deg)
+        out = sc.render(K, path["R"][0], path["T"][0], cfg.height, cfg.width, np.random.default_rng(0), 1.5)
+        kp = cv2.SIFT_create().detect(cv2.cvtColor(out["rgb"], cv2.COLOR_RGB2GRAY), None)
+        on = sum(bool(out["mask"][round(k.pt[1]), round(k.pt[0])]) for k in kp)
+        assert len(kp) > 500, cat
+        assert on > 100, f"{cat}: only {on} keypoints on the object"
+
+
+def test_render_rejects_bad_shapes():
+    _, _, sc = _scene(n_clutter=0)
+    import pytest
+
+    with pytest.raises(ValueError, match="K, R, T"):
+        sc.render(np.eye(3), np.eye(3), np.zeros(4), 10, 10)

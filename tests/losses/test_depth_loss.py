@@ -101,7 +101,8 @@ def test_scale_tracker_converges_to_each_sequences_scale(rng):
         for sid, (R, T, R_seq, T_seq) in data.items():
             i = rng.integers(0, 30, 2)
             j = (i + rng.integers(1, 30, 2)) % 30
-            noisy_T = T * (1 + 0.05 * torch.from_numpy(rng.normal(size=T.shape)))  # imperfect predicted translations
+            # imperfect predicted translations
+            noisy_T = T * (1 + 0.05 * torch.from_numpy(rng.normal(size=T.shape)))
             pt = {"R": R[i], "T": noisy_T[i]}
             pu = {"R": R[j], "T": noisy_T[j]}
             out = viewpoint_loss(pt, pu, R_seq[i], T_seq[i], R_seq[j], T_seq[j], metric=False, prob=False)

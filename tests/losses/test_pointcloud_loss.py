@@ -44,7 +44,8 @@ def test_hand_computed_chamfer_and_completed_cloud():
     # s0 -> c0 (0.1), s1 -> c2 (0.1), s2 = (5,5,5) -> c3 = (1,1,0): sqrt(16 + 16 + 25)
     assert ch["pred_to_gt"].item() == pytest.approx((0.1 + 0.1 + math.sqrt(57.0)) / 3)
     assert ch["chamfer"].item() == pytest.approx(0.35 + (0.2 + math.sqrt(57.0)) / 3)
-    out = pointcloud_loss({"S": S, "delta": torch.full((1, 3), 1 / 3.0, dtype=torch.float64)}, C, loss="chamfer")
+    uniform = torch.full((1, 3), 1 / 3.0, dtype=torch.float64)
+    out = pointcloud_loss({"S": S, "delta": uniform}, C, loss="chamfer")
     assert out["loss_pcl"].item() == pytest.approx(ch["chamfer"].item())
     kept = completed_cloud(S.detach(), torch.tensor([[0.2, 0.3, 0.5]]), tau=0.25)
     torch.testing.assert_close(kept[0], S.detach()[0, 1:])
@@ -91,5 +92,6 @@ def test_shape_errors():
     with pytest.raises(ValueError, match="delta_loss"):
         delta_loss(torch.zeros(2, 3), torch.zeros(2, 4))
     with pytest.raises(ValueError, match="'nn' or 'chamfer'"):
-        pointcloud_loss({"S": torch.zeros(1, 2, 3), "delta": torch.zeros(1, 2)}, torch.zeros(1, 2, 3), loss="l2")
+        pred = {"S": torch.zeros(1, 2, 3), "delta": torch.zeros(1, 2)}
+        pointcloud_loss(pred, torch.zeros(1, 2, 3), loss="l2")
     np.testing.assert_equal(nearest_index(torch.zeros(1, 4, 3), torch.zeros(1, 2, 3)).shape, (1, 4))

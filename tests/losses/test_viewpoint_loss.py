@@ -136,10 +136,12 @@ def test_nll_minimisers_and_normalisation():
     sig = torch.linspace(0.05, 5.0, 20000, dtype=torch.float64)
     l = torch.tensor(0.8, dtype=torch.float64)
     assert sig[laplace_rotation_nll(l, sig).argmin()].item() == pytest.approx(SQRT2 * 0.8, abs=1e-3)
-    assert sig[gaussian_translation_nll(l, sig).argmin()].item() == pytest.approx(0.8 / math.sqrt(3), abs=1e-3)
+    best_T = sig[gaussian_translation_nll(l, sig).argmin()].item()
+    assert best_T == pytest.approx(0.8 / math.sqrt(3), abs=1e-3)
     # exp(-L_R) is a density over l_R >= 0, exp(-L_T) over the 3-D residual
     x = torch.linspace(0, 60, 600001, dtype=torch.float64)
-    assert torch.trapezoid(torch.exp(-laplace_rotation_nll(x, torch.tensor(0.7))), x).item() == pytest.approx(1.0)
+    density_R = torch.exp(-laplace_rotation_nll(x, torch.tensor(0.7)))
+    assert torch.trapezoid(density_R, x).item() == pytest.approx(1.0)
     shell = 4 * math.pi * x**2 * torch.exp(-gaussian_translation_nll(x, torch.tensor(0.7)))
     assert torch.trapezoid(shell, x).item() == pytest.approx(1.0)
 

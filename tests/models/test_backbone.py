@@ -38,7 +38,8 @@ def test_2x2_downsampling_sees_every_pixel_of_a_cell():
 def test_hypercolumn_is_sum_of_resized_projections():
     torch.manual_seed(0)
     hc = Hypercolumn((4, 6, 8), 5, (6, 8))
-    feats = {"res2": torch.randn(2, 4, 6, 8), "res3": torch.randn(2, 6, 3, 4), "res4": torch.randn(2, 8, 2, 2)}
+    feats = {"res2": torch.randn(2, 4, 6, 8), "res3": torch.randn(2, 6, 3, 4),
+             "res4": torch.randn(2, 8, 2, 2)}
     out = hc(feats)
     expect = hc.proj[0](feats["res2"])
     for p, k in zip(hc.proj[1:], ("res3", "res4"), strict=True):

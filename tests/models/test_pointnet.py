@@ -6,7 +6,8 @@ from vpdr.models import PointCloudHead, sample_at_pixels
 
 def test_sampling_follows_opencv_pixel_centres():
     # A linear ramp over a 32x40 image, area-downsampled 4x like a stride-4 feature map: bilinear
-    # sampling at pixel (u, v) must give back the ramp's value there (exact between the outermost feature centres, 1.5 px from the border).
+    # sampling at pixel (u, v) must give back the ramp's value there (exact between the outermost
+    # feature centres, 1.5 px from the border); a half-pixel convention error would shift it.
     H, W = 32, 40
     v, u = torch.meshgrid(torch.arange(H, dtype=torch.float64), torch.arange(W, dtype=torch.float64),
                           indexing="ij")
@@ -42,7 +43,8 @@ def test_pooling_ignores_order_and_point_count(make_config):
     # masked points do not count
     mask = torch.ones(2, 50, dtype=torch.bool)
     mask[:, 40:] = False
-    out_m = head(torch.cat([p, 1e3 * torch.randn(2, 10, 3)], 1), torch.cat([a, torch.randn(2, 10, 16)], 1), mask)
+    p_pad, a_pad = torch.cat([p, 1e3 * torch.randn(2, 10, 3)], 1), torch.cat([a, torch.randn(2, 10, 16)], 1)
+    out_m = head(p_pad, a_pad, mask)
     torch.testing.assert_close(out_m["S"], out["S"])
 
 

@@ -19,7 +19,8 @@ def test_output_shapes(B, make_config):
     out = net(torch.rand(B, 3, cfg.height, cfg.width), _K(B, cfg))
     H, W, M = cfg.height, cfg.width, cfg.n_support
     shapes = {"R": (B, 3, 3), "T": (B, 3), "sigma_R": (B,), "sigma_T": (B,), "depth": (B, H, W),
-              "sigma_depth": (B, H, W), "hc": (B, cfg.hc_channels, *cfg.hc_hw), "S": (B, M, 3), "delta": (B, M)}
+              "sigma_depth": (B, H, W), "hc": (B, cfg.hc_channels, *cfg.hc_hw), "S": (B, M, 3),
+              "delta": (B, M)}
     for k, s in shapes.items():
         assert tuple(out[k].shape) == s, k
     n = out["P_global"].shape[1]

@@ -12,12 +12,11 @@ Torch only, batched, CPU or GPU.
 from vpdr.augment.batch import augment_batch
 from vpdr.augment.config import AugmentConfig
 from vpdr.augment.perturb import sample_perturbation, scene_centre_depth
-from vpdr.augment.warp import fill_cracks, warp
+from vpdr.augment.warp import warp
 
 __all__ = [
     "AugmentConfig",
     "augment_batch",
-    "fill_cracks",
     "sample_perturbation",
     "scene_centre_depth",
     "warp",

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 SPLATS = ("bilinear", "nearest")
+COLOURS = ("backward", "splat")
 DEPTH_SOURCES = ("network", "sensor")
 
 
@@ -40,6 +41,11 @@ class AugmentConfig:
     # --- the warp (forward splatting with a z-buffer) -------------------------------------------
     splat: str = "bilinear"  # footprint of a warped pixel: "bilinear" (2x2 neighbours, bilinear
     #   weights; no cracks up to 2x magnification) or "nearest" (1 pixel)
+    colour: str = "backward"  # colour of a warped pixel: "backward" (sample the source image
+    #   bilinearly where the warped depth says the pixel came from, using only source pixels of
+    #   agreeing depth; sharper) or "splat" (blend the colours of the z-buffer's winning samples)
+    colour_tolerance: float = 0.05  # "backward": source pixels within this relative depth of the
+    #   warped point are the same surface
     blend_tolerance: float = 0.01  # relative depth band of the z-buffer: samples with
     #   z <= (1 + tol) z_min at a target pixel are blended by splat weight; 0 = winner takes all
     #   (nearest depth, ties broken by the smallest source pixel index)
@@ -74,6 +80,10 @@ class AugmentConfig:
             raise ValueError(f"augment.centre_window: expected (0, 1], got {self.centre_window}")
         if self.splat not in SPLATS:
             raise ValueError(f"augment.splat: expected one of {SPLATS}, got {self.splat!r}")
+        if self.colour not in COLOURS:
+            raise ValueError(f"augment.colour: expected one of {COLOURS}, got {self.colour!r}")
+        if self.colour_tolerance < 0.0:
+            raise ValueError(f"augment.colour_tolerance: must be >= 0, got {self.colour_tolerance}")
         if self.blend_tolerance < 0.0:
             raise ValueError(f"augment.blend_tolerance: must be >= 0, got {self.blend_tolerance}")
         if not 0.0 <= self.min_weight < 1.0:

@@ -53,7 +53,7 @@ class DenseConfig:
     # Fusion: an estimate agrees when within `consistency` relative depth of the median; a pixel
     # is valid when at least `min_consistent` estimates agree (all of them where fewer exist) and
     # the agreeing ones are a majority of the pixel's estimates.
-    consistency: float = 0.01
+    consistency: float = 0.02
     min_consistent: int = 2
     # Textureless pixels are invalid: grey-level standard deviation (0-255 scale) in a
     # texture_window x texture_window box below texture_threshold.
@@ -163,7 +163,14 @@ def pair_depth(grey_ref: np.ndarray, grey_src: np.ndarray, K: np.ndarray, R_rel:
         disp12MaxDiff=cfg.disp12_max_diff, uniquenessRatio=cfg.uniqueness_ratio,
         speckleWindowSize=cfg.speckle_window, speckleRange=cfg.speckle_range, preFilterCap=63,
         mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    disp = sgbm.compute(r1, r2).astype(np.float32) / 16.0
+    # SGBM leaves empty the columns whose match for some disparity of the range would fall
+    # outside the second image: the first minDisparity + numDisparities columns, and with a negative
+    # minDisparity the last -minDisparity. Pad so that every reference column gets a disparity.
+    pad_l, pad_r = max(0, min_disp + num), max(0, -min_disp)
+    if pad_l or pad_r:
+        r1 = cv2.copyMakeBorder(r1, 0, 0, pad_l, pad_r, cv2.BORDER_CONSTANT, value=0)
+        r2 = cv2.copyMakeBorder(r2, 0, 0, pad_l, pad_r, cv2.BORDER_CONSTANT, value=0)
+    disp = sgbm.compute(r1, r2)[:, pad_l:pad_l + r1.shape[1] - pad_l - pad_r].astype(np.float32) / 16.0
     valid = disp >= min_disp
     if flip:
         disp, valid = -disp[:, ::-1], valid[:, ::-1]
@@ -232,7 +239,7 @@ def fuse_depths(depths: np.ndarray, cfg: DenseConfig) -> tuple[np.ndarray, np.nd
     # at least min_consistent agreeing estimates where that many exist, and always a majority
     # (two estimates that disagree give nothing; a lone estimate passed SGBM's left-right check)
     need = np.minimum(cfg.min_consistent, cnt)
-    valid = (n_ok >= need) & (2 * n_ok > cnt) & any_
+    valid = (n_ok >= need) & (2 * n_ok >= cnt) & any_
     depth = np.where(agree, np.nan_to_num(depths), 0.0).sum(0) / np.maximum(n_ok, 1)
     depth = np.where(valid, depth, 0.0).astype(np.float32)
     conf = np.where(valid, n_ok / k, 0.0).astype(np.float32)

@@ -24,6 +24,7 @@ first frame's camera.
 from __future__ import annotations
 
 import logging
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -106,7 +107,8 @@ class RGBDConfig:
     loop_max_angle_deg: float = 30.0
     """Loop-closure candidates: keyframe pairs whose viewing directions differ by less than this ..."""
     loop_max_distance: float = 0.5
-    """... and whose centres are closer than this (metres)."""
+    """... and whose centres are closer than this fraction of the keyframe's median depth (the views
+    then overlap)."""
     loop_min_gap: int = 3
     """... and that are at least this many keyframes apart."""
     loop_min_fitness: float = 0.5
@@ -237,6 +239,14 @@ def _o3d_images(color, depth, dev):
     return c, d
 
 
+def _o3d_message(e: Exception) -> str:
+    """Open3D's error text without colour codes and C++ source locations."""
+    msg = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip()
+    if "Singular 6x6" in msg:
+        return "singular 6x6 linear system (too little geometry or texture to register)"
+    return msg.split(": ", 1)[-1] if msg.startswith("[Open3D Error]") else msg
+
+
 def _criteria(iterations):
     return [o3d.t.pipelines.odometry.OdometryConvergenceCriteria(int(n)) for n in iterations]
 
@@ -274,11 +284,16 @@ class _HybridOdometry:
                 self.criteria, o3d.t.pipelines.odometry.Method.Hybrid, self.params,
             )
         except RuntimeError as e:  # "Singular 6x6 linear system" on degenerate frames
-            raise _TrackingFailure(f"hybrid odometry {src}->{tgt}: {e}") from e
+            raise _TrackingFailure(f"hybrid odometry {src}->{tgt}: {_o3d_message(e)}") from e
         T = r.transformation.numpy()
         if not np.all(np.isfinite(T)) or r.fitness < self.cfg.min_fitness:
             raise _TrackingFailure(f"hybrid odometry {src}->{tgt}: fitness {r.fitness:.2f}")
         return T, float(r.fitness), float(r.inlier_rmse)
+
+    def median_depth(self, i):
+        d = self.depths[i]
+        d = d[(d >= self.cfg.depth_min) & (d <= self.cfg.depth_max)]
+        return float(np.median(d)) if len(d) else 0.0
 
     def information(self, src, tgt, T):
         info = o3d.t.pipelines.odometry.compute_odometry_information_matrix(
@@ -330,7 +345,7 @@ class _FrameToModel:
             r = self.model.track_frame_to_model(self.input, self.ray, 1.0, cfg.depth_max, cfg.icp_distance,
                                                 o3d.t.pipelines.odometry.Method.PointToPlane, self.criteria)
         except RuntimeError as e:  # "Singular 6x6 linear system" on degenerate frames
-            raise _TrackingFailure(f"frame-to-model frame {i}: {e}") from e
+            raise _TrackingFailure(f"frame-to-model frame {i}: {_o3d_message(e)}") from e
         T = r.transformation.numpy()
         if not np.all(np.isfinite(T)) or r.fitness < cfg.min_fitness:
             raise _TrackingFailure(f"frame-to-model frame {i}: fitness {r.fitness:.2f}")
@@ -532,7 +547,8 @@ def _loop_closures(odo, book, keyframes, edges, cfg):
     for a_i, a in enumerate(kfs):
         for b in kfs[a_i + cfg.loop_min_gap:]:
             rel = np.linalg.inv(P[a]) @ P[b]  # b's camera in a's frame
-            if _rot_angle_deg(rel) > cfg.loop_max_angle_deg or np.linalg.norm(rel[:3, 3]) > cfg.loop_max_distance:
+            max_dist = cfg.loop_max_distance * odo.median_depth(a)
+            if _rot_angle_deg(rel) > cfg.loop_max_angle_deg or np.linalg.norm(rel[:3, 3]) > max_dist:
                 continue
             try:
                 T, fit, _ = odo.register(b, a, rel)
@@ -586,7 +602,8 @@ def pose_errors(R, T, R_ref, T_ref, mask=None, with_scale: bool = False, axis_le
 
     Returns:
         dict: ``rot_med_deg``, ``rot_mean_deg``, ``centre_med``, ``centre_mean`` (reference units),
-        ``rot_deg`` (n,), ``centre`` (n,), and the centres-only figures ``*_centres_only``.
+        ``rot_deg`` (n,), ``centre`` (n,), the centres-only figures ``*_centres_only``, and the fit
+        ``s``, ``R_a``, ``t`` (``X_ref = s R_a X_est + t`` maps estimated world points to the reference).
     """
     R, T, R_ref, T_ref = (np.asarray(a, np.float64) for a in (R, T, R_ref, T_ref))
     m = np.ones(len(R), bool) if mask is None else np.asarray(mask, bool)
@@ -609,8 +626,10 @@ def pose_errors(R, T, R_ref, T_ref, mask=None, with_scale: bool = False, axis_le
         R_new = R @ R_a.T
         T_new = s * T - (R_new @ t[:, None])[..., 0]
     else:
+        s, R_a, t = a0["s"], a0["R_a"], a0["t"]
         R_new, T_new = a0["R"], a0["T"]
     out.update(_errors(R_new, T_new, R_ref, T_ref))
+    out.update({"s": float(s), "R_a": R_a, "t": t})
     out["axis_length"] = axis_length
     return out
 

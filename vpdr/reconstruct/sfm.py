@@ -32,9 +32,10 @@ from pathlib import Path
 import numpy as np
 
 from vpdr.config import from_dict, to_dict
-from vpdr.geometry.camera import colmap_to_opencv_intrinsics, opencv_to_colmap_intrinsics
-from vpdr.geometry.transform import camera_centre
-from vpdr.io.sequence import list_frames
+
+# The COLMAP child process (`python -m vpdr.reconstruct.sfm`) imports this module: it must stay
+# free of vpdr.geometry / vpdr.io, which import torch (3-8 s per sequence on these machines). The
+# parent-side functions import them where they are used.
 
 log = logging.getLogger(__name__)
 
@@ -48,8 +49,11 @@ class SfMConfig:
     """Options of :func:`run_sfm`."""
 
     # Camera model COLMAP estimates when no intrinsics are given (with known K it is always a fixed
-    # PINHOLE). SIMPLE_RADIAL's k1 is reported in SfMResult.camera_params but not in K.
-    camera_model: str = "PINHOLE"
+    # PINHOLE). SIMPLE_PINHOLE (one focal, square pixels) keeps K a complete description of the
+    # camera; with SIMPLE_RADIAL/RADIAL the distortion is only in SfMResult.camera_params and the
+    # frames would need undistorting. On templeSR with estimated intrinsics: SIMPLE_PINHOLE and
+    # SIMPLE_RADIAL 0.83 deg median rotation error; PINHOLE 0.52 deg but fx/fy off by 6%.
+    camera_model: str = "SIMPLE_PINHOLE"
     # Refine known intrinsics in bundle adjustment (False: keep the calibration fixed).
     refine_known_intrinsics: bool = False
     # "auto": exhaustive below `exhaustive_below` frames, else sequential + loop closure.
@@ -78,6 +82,10 @@ class SfMConfig:
     # Reproducibility: COLMAP's PRNG seed and its thread count (reaches every num_threads).
     seed: int = 0
     threads: int = 1
+    # Run the global mapper single-threaded even when threads > 1: its multi-threaded solvers sum
+    # in a varying order (poses differed by 1e-15 between two runs with 2 threads on templeSR);
+    # feature extraction, matching and the incremental mapper gave identical results with 2.
+    deterministic_mapping: bool = True
     # Child-process wall-clock limit.
     timeout_s: float = 3600.0
     # Failure checks (no ground truth needed): the sequence is reported "failed" when fewer than
@@ -194,6 +202,8 @@ def sequential_pairs(n: int, overlap: int, quadratic: bool, loop_closure: bool, 
 
 def _step_ratio(R: np.ndarray, T: np.ndarray, registered: np.ndarray, source_frames: np.ndarray) -> float:
     """Largest / median step between consecutive registered camera centres, per source frame."""
+    from vpdr.geometry.transform import camera_centre
+
     idx = np.flatnonzero(registered)
     if len(idx) < 3:
         return float("nan")
@@ -247,6 +257,9 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
     Raises:
         ValueError for invalid input: missing folder, fewer than 2 frames, bad K or config.
     """
+    from vpdr.geometry.camera import colmap_to_opencv_intrinsics, opencv_to_colmap_intrinsics
+    from vpdr.io.sequence import list_frames
+
     cfg = cfg or SfMConfig()
     _check_config(cfg)
     image_dir = Path(image_dir)
@@ -276,7 +289,8 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
         "image_dir": str(image_dir.resolve()),
         "work_dir": str(work_dir.resolve()),
         "names": names,
-        "K": None if K is None else K.tolist(),
+        # COLMAP's pixel centres are at +0.5: the child only ever sees COLMAP-convention intrinsics
+        "K_colmap": None if K is None else opencv_to_colmap_intrinsics(K).tolist(),
         "cfg": to_dict(cfg),
         "out": str((work_dir / "sfm_result.npz").resolve()),
     }
@@ -379,7 +393,7 @@ def _colmap_job(job: dict) -> None:
     n = len(names)
     work = Path(job["work_dir"])
     image_dir = job["image_dir"]
-    K = None if job["K"] is None else np.asarray(job["K"], dtype=np.float64)
+    Kc = None if job["K_colmap"] is None else np.asarray(job["K_colmap"], dtype=np.float64)
     threads, seed = cfg.threads, cfg.seed
     pycolmap.set_random_seed(seed)
 
@@ -397,8 +411,7 @@ def _colmap_job(job: dict) -> None:
 
     # --- features: one camera for the sequence
     reader = pycolmap.ImageReaderOptions()
-    if K is not None:
-        Kc = opencv_to_colmap_intrinsics(K)
+    if Kc is not None:
         reader.camera_model = "PINHOLE"
         reader.camera_params = ",".join(repr(float(v)) for v in (Kc[0, 0], Kc[1, 1], Kc[0, 2], Kc[1, 2]))
     else:
@@ -444,7 +457,7 @@ def _colmap_job(job: dict) -> None:
     timings["matching"] = time.perf_counter() - t
 
     # --- mapping
-    fixed = K is not None and not cfg.refine_known_intrinsics
+    fixed = Kc is not None and not cfg.refine_known_intrinsics
     t = time.perf_counter()
     if cfg.mapper == "incremental":
         opt = pycolmap.IncrementalPipelineOptions()
@@ -467,6 +480,8 @@ def _colmap_job(job: dict) -> None:
         models = pycolmap.incremental_mapping(db, image_dir, sparse, options=opt)
     else:
         opt = pycolmap.GlobalPipelineOptions()
+        if cfg.deterministic_mapping:
+            threads = 1
         opt.num_threads = threads
         opt.random_seed = seed
         gm = opt.mapper

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 class SynthConfig:
     """Generator settings. Lengths in metres, angles in degrees, image sizes in pixels.
 
-    Defaults are the toy demo (240x320 frames, 30-48 frames per sequence, seconds per sequence).
+    Defaults are the toy demo (240x320 frames, 30-48 frames per sequence raised to 39-52 by
+    ``max_step_deg``, about 0.1 s per frame on one core).
     Ranges are ``(low, high)`` and are sampled uniformly per sequence (or per test image).
     """
 
@@ -19,6 +20,8 @@ class SynthConfig:
     width: int = 320  # frame width (pixels)
     fov_deg: float = 60.0  # horizontal field of view; fx = fy = width / 2 / tan(fov / 2), centred cx, cy
     n_frames: tuple[int, int] = (30, 48)  # frames per sequence, inclusive range
+    max_step_deg: float = 7.0  # more frames than n_frames if needed so that the azimuth step stays
+    #   below this (frame-to-frame RGBD odometry fails at ~9 deg steps); 0 = off
     fps: float = 10.0  # frame rate written into video.mp4
 
     # --- hand-held walk-around path (around the object's centre) ------------------------------
@@ -27,9 +30,10 @@ class SynthConfig:
     elevation_wobble_deg: float = 5.0  # amplitude of the slow elevation change along the path
     radius: tuple[float, float] = (0.95, 1.35)  # path radius in object sizes (bounding-box diagonals)
     radius_wobble: float = 0.08  # relative amplitude of the slow radius change along the path
-    position_jitter: float = 0.01  # per-frame camera position noise, std in path radii
-    target_jitter: float = 0.02  # per-frame look-at target noise, std in object sizes
-    roll_jitter_deg: float = 1.5  # per-frame roll about the optical axis, std
+    position_jitter: float = 0.02  # camera position noise, std in path radii
+    target_jitter: float = 0.03  # look-at target noise, std in object sizes
+    roll_jitter_deg: float = 2.0  # roll about the optical axis, std
+    jitter_frames: float = 3.0  # smoothness of the jitter: Gaussian correlation length in frames (0 = iid)
 
     # --- scene --------------------------------------------------------------------------------
     backdrop: bool = True  # four textured walls around the scene (else sky beyond the floor)
@@ -58,12 +62,13 @@ class SynthConfig:
     # --- single-image test set (Pascal3D stand-in) ---------------------------------------------
     test_height: int = 96  # crop height after resizing; the crop aspect is test_height / test_width
     test_width: int = 128  # crop width after resizing
-    test_focal: float = 200.0  # focal of the network's standard intrinsics K_std at the crop size (px)
+    test_focal: float = 240.0  # focal of the network's standard intrinsics K_std at the crop size (px)
     test_render_height: int = 240  # full image rendered before cropping
     test_render_width: int = 320
     test_fov_deg: tuple[float, float] = (35.0, 70.0)  # horizontal field of view of the full image
     test_elevation_deg: tuple[float, float] = (5.0, 45.0)
-    test_distance: tuple[float, float] = (1.1, 1.8)  # camera distance in object sizes
+    test_scale_jitter: tuple[float, float] = (0.85, 1.18)  # crop focal / test_focal, log-uniform: the
+    #   camera distance is set per view so that the crop's focal is near K_std's (small PnP residual)
     test_crop_margin: float = 1.1  # the mask box is enlarged by this factor before fixing the aspect
     test_instances: int = 8  # unseen instances per category; images draw instances round-robin
 

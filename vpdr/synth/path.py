@@ -3,10 +3,23 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from vpdr.geometry.rotation import so3_exp
 from vpdr.geometry.transform import look_at
 from vpdr.synth.config import SynthConfig
+
+
+def smooth_noise(rng: np.random.Generator, shape: tuple, frames: float, mode: str) -> np.ndarray:
+    """Unit-variance Gaussian noise along axis 0, low-passed over about ``frames`` frames.
+
+    A hand moves smoothly: frame-to-frame steps stay small while the path still wanders.
+    """
+    w = rng.normal(size=shape)
+    if frames <= 0:
+        return w
+    # the filtered white noise has variance 1 / (2 sqrt(pi) sigma); rescale to unit variance
+    return gaussian_filter1d(w, frames, axis=0, mode=mode) * np.sqrt(2.0 * np.sqrt(np.pi) * frames)
 
 
 def walkaround(rng: np.random.Generator, cfg: SynthConfig, target: np.ndarray, size: float) -> dict:
@@ -25,6 +38,8 @@ def walkaround(rng: np.random.Generator, cfg: SynthConfig, target: np.ndarray, s
     """
     n = int(rng.integers(cfg.n_frames[0], cfg.n_frames[1] + 1))
     arc = float(rng.uniform(*cfg.arc_deg))
+    if cfg.max_step_deg > 0:  # RGBD odometry loses track beyond ~8 deg between frames
+        n = max(n, int(np.ceil(arc / cfg.max_step_deg)) + (0 if arc >= 360.0 - 1e-9 else 1))
     az0 = float(rng.uniform(0.0, 360.0))
     direction = int(rng.choice([-1, 1]))
     full = arc >= 360.0 - 1e-9
@@ -36,12 +51,13 @@ def walkaround(rng: np.random.Generator, cfg: SynthConfig, target: np.ndarray, s
     r0 = float(rng.uniform(*cfg.radius)) * size
     r = r0 * (1.0 + cfg.radius_wobble * np.sin(2 * np.pi * rng.uniform(0.5, 1.5) * t + rng.uniform(0, 2 * np.pi)))
     eye = target + r[:, None] * np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1)
-    eye = eye + rng.normal(0.0, cfg.position_jitter * r0, size=(n, 3))
+    wrap = "wrap" if full else "nearest"
+    eye = eye + smooth_noise(rng, (n, 3), cfg.jitter_frames, wrap) * cfg.position_jitter * r0
     eye[:, 2] = np.maximum(eye[:, 2], 0.05 * size)  # never below the floor
-    tgt = target + rng.normal(0.0, cfg.target_jitter * size, size=(n, 3))
+    tgt = target + smooth_noise(rng, (n, 3), cfg.jitter_frames, wrap) * cfg.target_jitter * size
     R, T = look_at(eye, tgt)
     # hand-held roll about the optical axis: R' = R_roll R keeps the camera centre
-    roll = np.deg2rad(rng.normal(0.0, cfg.roll_jitter_deg, size=n))
+    roll = np.deg2rad(smooth_noise(rng, (n,), cfg.jitter_frames, wrap) * cfg.roll_jitter_deg)
     R_roll = so3_exp(np.stack([np.zeros(n), np.zeros(n), roll], 1))
     R = R_roll @ R
     T = (R_roll @ T[..., None])[..., 0]

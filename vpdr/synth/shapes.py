@@ -38,7 +38,8 @@ class Part:
 
     def halfspaces(self) -> np.ndarray:
         """(P, 4) outward planes ``n . x + d <= 0`` of the part's convex hull."""
-        return ConvexHull(self.vertices).equations
+        eq = ConvexHull(self.vertices).equations
+        return np.unique(np.round(eq, 12), axis=0)  # one plane per facet, not per triangle
 
 
 @dataclass
@@ -328,9 +329,13 @@ def sample_surface_points(inst: Instance, n: int, rng: np.random.Generator) -> t
         x = (1 - s)[:, None] * a[tri] + (s * (1 - r2))[:, None] * b[tri] + (s * r2)[:, None] * c[tri]
         keep = ~((x[:, 2] < 1e-4) & (nrm[tri, 2] < -0.5))  # on the floor, facing down
         own = inst.triangle_part[tri]
-        for j, pl in enumerate(planes):
-            inside = np.all(x @ pl[:, :3].T + pl[:, 3] < -1e-5, axis=1) & (own != j)
-            keep &= ~inside
+        for j, (pl, part) in enumerate(zip(planes, inst.parts, strict=True)):
+            # only points inside the part's bounding box can be inside the part
+            cand = np.flatnonzero(keep & (own != j) & np.all((x > part.vertices.min(0))
+                                                            & (x < part.vertices.max(0)), axis=1))
+            if len(cand):
+                inside = np.all(x[cand] @ pl[:, :3].T + pl[:, 3] < -1e-5, axis=1)
+                keep[cand[inside]] = False
         pts_out.append(x[keep])
         nrm_out.append(nrm[tri[keep]])
         have += int(keep.sum())

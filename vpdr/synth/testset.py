@@ -117,6 +117,33 @@ def pose_for_intrinsics(X: np.ndarray, uv: np.ndarray, K_std: np.ndarray) -> tup
     return R, T, np.linalg.norm(uv_hat - img, axis=1)
 
 
+def _view_pose(target, dist, az, el, roll):
+    a, e = np.deg2rad(az), np.deg2rad(el)
+    eye = target + dist * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    R, T = look_at(eye, target)
+    Rr = so3_exp(np.array([0.0, 0.0, roll]))
+    return Rr @ R, Rr @ T
+
+
+def _distance_for_crop_focal(inst, K, az, el, roll, target, f_crop, cfg: SynthConfig):
+    """Camera distance at which the crop around the object has focal ``f_crop`` (pixels).
+
+    The crop is scaled to the object's box, so its focal is ``test_width * dist / extent`` up to
+    perspective: it depends on the distance (and the view), not on the rendering focal. Choosing
+    the distance per view keeps every crop's focal near K_std's, so that re-expressing the pose
+    for K_std by PnP leaves a small residual. A few fixed-point steps on the projected vertices.
+    """
+    dist = 2.0 * inst.size
+    for _ in range(6):
+        R, T = _view_pose(target, dist, az, el, roll)
+        uv, _ = project(K, transform_points(R, T, inst.vertices))
+        w, h = (uv.max(0) - uv.min(0) + 1.0) * cfg.test_crop_margin
+        w = max(w, h / cfg.test_aspect)
+        f_now = K[0, 0] * cfg.test_width / w
+        dist *= f_crop / f_now
+    return dist, *_view_pose(target, dist, az, el, roll)
+
+
 def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_images: int) -> None:
     """Render ``n_images`` cropped single images of ``cfg.test_instances`` unseen instances.
 
@@ -151,20 +178,18 @@ def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_imag
             for _attempt in range(100):
                 az = rng.uniform(0.0, 360.0)
                 el = rng.uniform(*cfg.test_elevation_deg)
-                dist = rng.uniform(*cfg.test_distance) * inst.size
                 fov = rng.uniform(*cfg.test_fov_deg)
-                a, e = np.deg2rad(az), np.deg2rad(el)
-                eye = inst.centre + dist * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+                rho = float(np.exp(rng.uniform(*np.log(cfg.test_scale_jitter))))
                 target = inst.centre + rng.normal(0.0, cfg.target_jitter * inst.size, 3)
-                R, T = look_at(eye, target)
-                Rr = so3_exp(np.array([0.0, 0.0, np.deg2rad(rng.normal(0.0, cfg.roll_jitter_deg))]))
-                R, T = Rr @ R, Rr @ T
+                roll = np.deg2rad(rng.normal(0.0, cfg.roll_jitter_deg))
                 K = intrinsics_from_fov(Wr, Hr, fov)
+                dist, R, T = _distance_for_crop_focal(inst, K, az, el, roll, target, rho * cfg.test_focal, cfg)
                 lo, hi = inst.bbox  # cheap check before rendering: bounding box inside the image
-                corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), -1).reshape(-1, 3)
-                uvc, _ = project(K, transform_points(R, T, corners))
-                if uvc.min() < 1 or uvc[:, 0].max() > Wr - 2 or uvc[:, 1].max() > Hr - 2:
+                corners = np.stack(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij"), -1).reshape(-1, 3)
+                uvc, zc = project(K, transform_points(R, T, corners))
+                if zc.min() <= 0 or uvc.min() < 1 or uvc[:, 0].max() > Wr - 2 or uvc[:, 1].max() > Hr - 2:
                     continue
+                eye = -R.T @ T
                 scene = build_scene(inst, cfg, rng, dist, float(eye[2]))
                 out = scene.render(K, R, T, Hr, Wr, rng, cfg.rgb_noise_std)
                 m = out["mask"]
@@ -200,7 +225,7 @@ def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_imag
                 "pnp_reproj_err_max_px": float(err.max()),
                 "pnp_rotation_change_deg": float(np.rad2deg(geodesic_angle(R_std, R))),
                 "viewpoint": {"azimuth_deg": float(az), "elevation_deg": float(el), "distance": float(dist),
-                              "fov_deg": float(fov)},
+                              "fov_deg": float(fov), "crop_focal_ratio": float(K_crop[0, 0] / cfg.test_focal)},
             })
         errs = [r["pnp_reproj_err_px"] for r in records]
         if errs:

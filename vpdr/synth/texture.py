@@ -173,7 +173,7 @@ class FloorTexture:
     def __call__(self, p: np.ndarray, part=None) -> np.ndarray:
         q = p[:, :2] @ self.rot2.T + self.shift
         if self.kind == "asphalt":
-            col = patterned(self.noise, p, self.pal, self.freqs, contrast=0.9)
+            col = patterned(self.noise, p, self.pal, self.freqs, contrast=0.6)
             d = np.abs((q[:, 0] / self.bay) % 1.0 - 0.5) * self.bay  # distance to a bay line (m)
             inrow = (q[:, 1] / self.row) % 1.0 < 0.45
             wear = self.noise.value(p, self.freqs[1] * 2, channel=6)
@@ -185,7 +185,7 @@ class FloorTexture:
         tone = self.tone[(k * 7919 + seg * 104729) % len(self.tone)][:, None]
         grain = smoothstep(0.3, 0.7, self.noise.fbm(
             np.stack([q[:, 0] * 0.08, q[:, 1], p[:, 2]], 1), self.freqs[2], 2, channel=1))[:, None]
-        col = patterned(self.noise, p, self.pal, self.freqs, contrast=0.8) * tone * (0.85 + 0.3 * grain)
+        col = patterned(self.noise, p, self.pal, self.freqs, contrast=0.6) * tone * (0.85 + 0.3 * grain)
         seam = np.minimum((q[:, 1] / self.plank_w) % 1.0, 1 - (q[:, 1] / self.plank_w) % 1.0) * self.plank_w
         seam = np.minimum(seam, np.minimum(along % 1.0, 1 - along % 1.0) * self.plank_l)
         col = col * (1.0 - 0.6 * smoothstep(0.006, 0.002, seam))[:, None]

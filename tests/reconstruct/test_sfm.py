@@ -1,0 +1,280 @@
+"""COLMAP SfM (vpdr.reconstruct.sfm) against ground truth: real photographs (Middlebury templeSR)
+and the synthetic car; failure reporting on textureless input; determinism."""
+
+from __future__ import annotations
+
+import json
+import pickle
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vpdr.frames import FramesConfig, extract_frames
+from vpdr.geometry import align_poses_sim3, camera_centre, geodesic_angle, intrinsics_matrix, look_at
+from vpdr.io import sequence as seqio
+from vpdr.reconstruct.sfm import SfMConfig, _diagnose, _step_ratio, run_sfm, sequential_pairs
+
+# ------------------------------------------------------------------------------------------------
+# helpers
+
+
+def read_templeSR(root: Path):
+    """Middlebury ``templeSR_par.txt``: name k11..k33 r11..r33 t1..t3, P = K [R | t] world-to-camera."""
+    lines = (root / "templeSR_par.txt").read_text().split("\n")
+    rows = sorted(ln.split() for ln in lines[1:] if ln.strip())
+    names = [r[0] for r in rows]
+    K = np.array([float(x) for x in rows[0][1:10]]).reshape(3, 3)
+    R = np.array([[float(x) for x in r[10:19]] for r in rows]).reshape(-1, 3, 3)
+    T = np.array([[float(x) for x in r[19:22]] for r in rows])
+    return names, K, R, T
+
+
+def pose_errors(res, R_gt, T_gt, radius):
+    """Median rotation error (deg) and camera-centre error (fraction of radius) after Sim(3)."""
+    m = res.registered
+    a = align_poses_sim3(res.R[m], res.T[m], R_gt[m], T_gt[m])
+    rot = np.degrees(geodesic_angle(a["R"], R_gt[m]))
+    centre = np.linalg.norm(camera_centre(a["R"], a["T"]) - camera_centre(R_gt[m], T_gt[m]), axis=1) / radius
+    return float(np.median(rot)), float(np.median(centre)), a
+
+
+def synth_car_sfm(tmp_path_factory):
+    """The synthetic car (default toy settings) through extract_frames + run_sfm, cached per session.
+
+    The same function is in test_dense.py (its dense-depth test needs these cameras): the cache
+    file makes the sequence reconstruct once per session whichever file runs first.
+    """
+    synth = pytest.importorskip("vpdr.synth", reason="vpdr.synth (the generator) is not available")
+    root = tmp_path_factory.getbasetemp() / "synth_car_rgb"
+    cache = root / "sfm.pkl"
+    if not cache.exists():
+        seq, gt = root / "seq", root / "gt"
+        synth.generate_sequence("car", 0, seq, gt, synth.SynthConfig(), seed=0)
+        df = extract_frames(seq / seqio.VIDEO, root / "frames" / "images", seqio.read_intrinsics(
+            seq / seqio.INTRINSICS), FramesConfig(max_frames=None), index_path=root / "frames" / "frames.parquet")
+        sf = df[df.selected].source_frame.to_numpy()
+        res = run_sfm(root / "frames" / "images", root / "sfm", np.array(df.attrs["K"]), SfMConfig(threads=2),
+                      source_frames=sf)
+        cache.write_bytes(pickle.dumps({"res": res, "source_frames": sf}))
+    d = pickle.loads(cache.read_bytes())
+    cams = seqio.read_cameras(root / "gt" / seqio.CAMERAS)
+    meta = json.loads((root / "gt" / seqio.META).read_text())
+    return d["res"], d["source_frames"], cams, meta, root
+
+
+# ------------------------------------------------------------------------------------------------
+# fast tests (no COLMAP or tiny COLMAP runs)
+
+
+def test_sequential_pairs_window_quadratic_and_loop():
+    n = 40
+    pairs = sequential_pairs(n, overlap=5, quadratic=True, loop_closure=True, loop_overlap=3)
+    assert len(pairs) == len(set(pairs)) and all(i < j for i, j in pairs)
+    s = set(pairs)
+    assert all((i, i + d) in s for i in range(n - 5) for d in range(1, 6))  # sliding window
+    assert (0, 32) in s and (3, 19) in s  # 2^k ahead links frames far apart
+    assert {(i, j) for i in range(3) for j in range(37, 40)} <= s  # the circle closes
+    window_only = sequential_pairs(n, 5, False, False, 3)
+    assert len(window_only) == sum(min(5, n - 1 - i) for i in range(n))
+    # sequential matching must stay far cheaper than exhaustive on a long video
+    assert len(sequential_pairs(100, 10, True, True, 5)) < 0.35 * (100 * 99 // 2)
+
+
+def test_step_ratio_and_diagnosis_catch_a_jumping_path():
+    """The no-ground-truth check that caught every garbage model (FACTS): a jump in the path."""
+    n = 24
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    eye = np.stack([3 * np.cos(ang), 3 * np.sin(ang), np.ones(n)], -1)
+    R, T = look_at(eye, np.zeros((n, 3)))
+    reg = np.ones(n, bool)
+    sf = np.arange(n)
+    assert _step_ratio(R, T, reg, sf) == pytest.approx(1.0, abs=1e-6)
+    # an unregistered frame and uneven sampling do not count as jumps (steps per source frame)
+    reg2 = reg.copy()
+    reg2[5] = False
+    assert _step_ratio(R, T, reg2, sf) < 1.01
+    eye_bad = eye.copy()
+    eye_bad[12] += [1.5, 0.0, 0.5]  # one camera thrown off the circle
+    Rb, Tb = look_at(eye_bad, np.zeros((n, 3)))
+    ratio = _step_ratio(Rb, Tb, reg, sf)
+    assert ratio > 1.7
+    cfg = SfMConfig()
+    res = {"registered": reg, "step_ratio": ratio, "points_per_image": 100.0}
+    assert "camera path jumps" in _diagnose(res, cfg, "")
+    res = {"registered": reg, "step_ratio": 1.05, "points_per_image": 6.0}
+    assert "3D points per registered image" in _diagnose(res, cfg, "")
+    res = {"registered": np.r_[np.ones(2, bool), np.zeros(n - 2, bool)], "step_ratio": np.nan,
+           "points_per_image": 50.0}
+    assert "registered only 2 of 24" in _diagnose(res, cfg, "No good initial image pair found")
+    assert _diagnose({"registered": reg, "step_ratio": 1.05, "points_per_image": 50.0}, cfg, "") == ""
+
+
+def test_invalid_input_raises_value_error(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        run_sfm(tmp_path / "nope", tmp_path / "w", None)
+    one = tmp_path / "one"
+    one.mkdir()
+    seqio.write_rgb(one / "000000.png", np.zeros((40, 60, 3), np.uint8))
+    with pytest.raises(ValueError, match="at least 2"):
+        run_sfm(one, tmp_path / "w", None)
+    seqio.write_rgb(one / "000001.png", np.zeros((40, 60, 3), np.uint8))
+    with pytest.raises(ValueError, match="K: expected"):
+        run_sfm(one, tmp_path / "w", np.eye(2))
+    with pytest.raises(ValueError, match="mapper"):
+        run_sfm(one, tmp_path / "w", None, SfMConfig(mapper="magic"))
+
+
+@pytest.mark.parametrize("kind", ["grey", "gradient"])
+def test_textureless_sequence_fails_with_a_reason(tmp_path, kind):
+    """No texture: COLMAP finds nothing to match; run_sfm reports it, raises nothing."""
+    H, W = 96, 128
+    d = tmp_path / "frames"
+    d.mkdir()
+    for i in range(8):
+        if kind == "grey":
+            img = np.full((H, W, 3), 128, np.uint8)
+        else:  # smooth gradient sliding across the frame, as a camera panning over a blank wall
+            x = np.linspace(0.0, 1.0, W)[None, :] + 0.03 * i
+            y = np.linspace(0.0, 1.0, H)[:, None]
+            img = np.repeat(np.clip(50 + 120 * x + 40 * y, 0, 255).astype(np.uint8)[..., None], 3, -1)
+        seqio.write_rgb(d / seqio.frame_name(i), img)
+    log_path = tmp_path / "logs" / "colmap.log"
+    res = run_sfm(d, tmp_path / "work", intrinsics_matrix(120, 120, 63.5, 47.5), SfMConfig(threads=2),
+                  log_path=log_path)
+    assert res.status == "failed" and not res.ok
+    assert "texture" in res.reason
+    assert res.registered.sum() == 0 and res.registered.shape == (8,)
+    assert np.isnan(res.R).all()
+    # COLMAP's own log reached the log file
+    assert "Feature extraction" in log_path.read_text() and res.log == log_path.read_text()
+
+
+def test_timeout_is_a_failed_sequence_not_an_exception(tmp_path):
+    d = tmp_path / "frames"
+    d.mkdir()
+    rng = np.random.default_rng(0)
+    for i in range(4):
+        seqio.write_rgb(d / seqio.frame_name(i), (rng.random((64, 64, 3)) * 255).astype(np.uint8))
+    res = run_sfm(d, tmp_path / "work", None, SfMConfig(timeout_s=0.05))
+    assert res.status == "failed" and "did not finish within" in res.reason
+
+
+# ------------------------------------------------------------------------------------------------
+# real photographs
+
+
+@pytest.fixture(scope="module")
+def temple(shared_data, tmp_path_factory):
+    root = shared_data / "middlebury_templeSR"
+    if not (root / "templeSR_par.txt").exists():
+        pytest.skip(f"{root}/templeSR_par.txt not found")
+    names, K, R, T = read_templeSR(root)
+    images = tmp_path_factory.mktemp("temple") / "images"
+    images.mkdir()
+    for n in names:
+        shutil.copy(root / n, images / n)
+    C = camera_centre(R, T)
+    radius = float(np.linalg.norm(C - C.mean(0), axis=1).mean())
+    return images, K, R, T, radius
+
+
+# templeSR is a set of photos, not a video: consecutive file names are not consecutive views, so
+# the camera-step check does not apply (its ground truth has a step ratio of 5.0).
+TEMPLE_CFG = dict(max_step_ratio=float("inf"), threads=1)
+
+
+@pytest.fixture(scope="module")
+def temple_global(temple, tmp_path_factory):
+    images, K, _, _, _ = temple
+    return run_sfm(images, tmp_path_factory.mktemp("temple_global"), K, SfMConfig(mapper="global", **TEMPLE_CFG))
+
+
+@pytest.mark.slow
+@pytest.mark.shared_data
+@pytest.mark.parametrize("mapper", ["global", "incremental"])
+def test_templeSR_against_calibration(temple, temple_global, tmp_path, mapper):
+    """Issue 7 target: >= 15/16 registered, median rotation error < 1 deg, centre error < 1% of the
+    ring radius after Sim(3) alignment. Measured: global 16/16, 0.23 deg, 0.30%; incremental
+    (relaxed options) 16/16, 0.26 deg, 0.33%; COLMAP's default incremental options 13/16."""
+    images, K, R, T, radius = temple
+    res = temple_global if mapper == "global" else run_sfm(images, tmp_path, K, SfMConfig(mapper=mapper,
+                                                                                          **TEMPLE_CFG))
+    assert res.ok, res.reason
+    assert res.registered.sum() >= 15
+    rot, centre, _ = pose_errors(res, R, T, radius)
+    assert rot < 1.0 and centre < 0.01, (rot, centre)
+    np.testing.assert_allclose(res.K, K)  # known intrinsics stay fixed, back in OpenCV convention
+    assert res.mean_reprojection_error < 1.0
+    assert res.points3D.shape[1] == 3 and len(res.points3D) > 500
+    assert res.n_points3D[res.registered].min() > 21
+
+
+@pytest.mark.slow
+@pytest.mark.shared_data
+def test_templeSR_few_registered_is_a_failure(temple, tmp_path):
+    """3 real photos among blank frames: COLMAP registers few of them; the reason says so."""
+    images, K, _, _, _ = temple
+    d = tmp_path / "frames"
+    d.mkdir()
+    files = sorted(images.iterdir())
+    for i, f in enumerate(files[:3]):
+        shutil.copy(f, d / seqio.frame_name(i))
+    blank = np.full((480, 640, 3), 90, np.uint8)
+    for i in range(3, 10):
+        seqio.write_rgb(d / seqio.frame_name(i), blank)
+    res = run_sfm(d, tmp_path / "work", K, SfMConfig(**TEMPLE_CFG))
+    assert res.status == "failed"
+    assert res.registered.sum() <= 3
+    assert "of 10 frames" in res.reason or "no model" in res.reason
+
+
+@pytest.mark.slow
+@pytest.mark.shared_data
+def test_templeSR_estimated_intrinsics(temple, tmp_path):
+    """Without calibration COLMAP estimates one focal; it holds the principal point at the image
+    centre, so rotations carry a ~0.8 deg floor here (the true one is 17 px off-centre)."""
+    images, K, R, T, radius = temple
+    res = run_sfm(images, tmp_path, None, SfMConfig(**TEMPLE_CFG))
+    assert res.ok, res.reason
+    assert res.registered.sum() >= 15
+    rot, centre, _ = pose_errors(res, R, T, radius)
+    assert rot < 1.5 and centre < 0.01, (rot, centre)
+    assert res.K[0, 0] == pytest.approx(K[0, 0], rel=0.03)
+    assert res.K[0, 0] == res.K[1, 1] and res.K[0, 2] == pytest.approx(319.5)
+
+
+# ------------------------------------------------------------------------------------------------
+# synthetic car: accuracy against ground truth, determinism
+
+
+@pytest.mark.slow
+def test_synthetic_car_poses(tmp_path_factory):
+    """Issue 3 target: >= 90% registered, median rotation error < 1 deg, median centre error < 1% of
+    the path radius (after Sim(3)), from the mp4v video with known intrinsics."""
+    res, sf, cams, meta, _ = synth_car_sfm(tmp_path_factory)
+    assert res.ok, res.reason
+    assert res.registered_fraction >= 0.9
+    rot, centre, _ = pose_errors(res, cams["R"][sf], cams["T"][sf], meta["path_radius"])
+    assert rot < 1.0 and centre < 0.01, (rot, centre)
+    assert res.matching == "sequential" and res.n_models >= 1
+    assert len(res.other_model_sizes) == res.n_models - 1
+    assert res.step_ratio < 1.5 and res.points_per_image > 21
+
+
+@pytest.mark.slow
+def test_same_input_gives_identical_poses(tmp_path):
+    """Seeded COLMAP with a fixed thread count: two runs give bit-identical cameras and points
+    (with 2 threads; the global mapper itself runs single-threaded, see SfMConfig)."""
+    synth = pytest.importorskip("vpdr.synth", reason="vpdr.synth (the generator) is not available")
+    cfg = synth.SynthConfig(height=120, width=160, n_frames=(10, 10), arc_deg=(60.0, 60.0), gt_points=2000)
+    synth.generate_sequence("car", 1, tmp_path / "seq", tmp_path / "gt", cfg, seed=0)
+    K = seqio.read_intrinsics(tmp_path / "seq" / seqio.INTRINSICS)["K"]
+    runs = [run_sfm(tmp_path / "seq" / seqio.RGB_DIR, tmp_path / f"w{i}", K, SfMConfig(threads=2)) for i in range(2)]
+    a, b = runs
+    assert a.registered.sum() >= 8, a.reason
+    np.testing.assert_array_equal(a.registered, b.registered)
+    np.testing.assert_array_equal(a.R, b.R)
+    np.testing.assert_array_equal(a.T, b.T)
+    np.testing.assert_array_equal(a.points3D, b.points3D)

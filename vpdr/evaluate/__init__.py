@@ -1,0 +1,1 @@
+"""Evaluation: test sets, predictions of every method, metric tables and figures (section 5)."""

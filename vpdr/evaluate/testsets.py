@@ -1,0 +1,109 @@
+"""The two test protocols of the paper, as arrays.
+
+- **single-image** (Pascal3D protocol): crops of unseen instances with poses for the network's
+  standard intrinsics. T_G is fitted on a held-out annotated part (the first ``fit_fraction`` of
+  the images) and applied to the rest.
+- **held-out sequences** (LDOS / FrC protocol): frames of sequences not trained on, with their
+  ground-truth poses in the category's canonical frame; T_G is fitted on the test set itself.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+
+from vpdr.io import sequence as seqio
+
+
+@dataclass
+class TestSet:
+    """Images with ground truth (canonical category frame, metres).
+
+    Attributes:
+        name: ``single-image`` or ``heldout-sequences``.
+        images: (N, H, W, 3) uint8; K: (N, 3, 3) intrinsics (OpenCV pixel centres).
+        R: (N, 3, 3), T: (N, 3) ground-truth world-to-camera poses.
+        fit: (N,) bool, images whose predictions fit T_G; test: (N,) bool, images that are scored.
+        instance: (N,) int index into ``clouds``; clouds: GT point clouds (P, 3), canonical frame.
+        masks: (N, H, W) bool object masks; depth: optional (N, H, W) float32 GT depth (metres).
+        group: (N,) int, the sequence of each frame (relative errors use pairs within groups
+            for held-out sequences, all pairs for single images).
+    """
+
+    name: str
+    images: np.ndarray
+    K: np.ndarray
+    R: np.ndarray
+    T: np.ndarray
+    fit: np.ndarray
+    test: np.ndarray
+    instance: np.ndarray
+    clouds: list[np.ndarray] = field(default_factory=list)
+    masks: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    group: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+
+def _read_points(path) -> np.ndarray:
+    return np.asarray(o3d.io.read_point_cloud(str(path)).points)
+
+
+def load_single_image(testset_dir, fit_fraction: float = 0.5) -> TestSet:
+    """Load a synthetic single-image test set (``vpdr.synth.generate_testset``'s layout)."""
+    d = Path(testset_dir)
+    ann = json.loads((d / "annotations.json").read_text())
+    imgs = ann["images"]
+    if not imgs:
+        raise ValueError(f"{d}: empty test set")
+    ids = sorted({str(a["instance"]) for a in imgs})
+    images = np.stack([seqio.read_rgb(d / a["file"]) for a in imgs])
+    masks = []
+    for a in imgs:
+        mpath = d / "masks" / Path(a["file"]).name
+        masks.append(seqio.read_rgb(mpath)[..., 0] > 127 if mpath.exists() else np.ones(images.shape[1:3], bool))
+    n = len(imgs)
+    fit = np.zeros(n, bool)
+    fit[: int(round(fit_fraction * n))] = True
+    return TestSet(
+        name="single-image", images=images,
+        K=np.array([a["K"] for a in imgs], np.float64), R=np.array([a["R"] for a in imgs], np.float64),
+        T=np.array([a["T"] for a in imgs], np.float64), fit=fit, test=~fit,
+        instance=np.array([ids.index(str(a["instance"])) for a in imgs]),
+        clouds=[_read_points(d / "instances" / i / seqio.POINTS) for i in ids],
+        masks=np.stack(masks), group=np.zeros(n, int))
+
+
+def load_heldout_sequences(seq_dirs, gt_dirs, frames_per_sequence: int, seed: int) -> TestSet:
+    """Frames of held-out sequences (``frames_per_sequence`` random frames each, seeded)."""
+    rng = np.random.default_rng(seed)
+    parts = []
+    for g, (sd, gd) in enumerate(zip(seq_dirs, gt_dirs, strict=True)):
+        sd, gd = Path(sd), Path(gd)
+        cams = seqio.read_cameras(gd / seqio.CAMERAS)
+        files = seqio.list_frames(sd / seqio.RGB_DIR)
+        n = len(cams["R"])
+        if len(files) != n:
+            raise ValueError(f"{sd}: {len(files)} frames but {n} ground-truth cameras in {gd}")
+        pick = np.sort(rng.choice(n, min(frames_per_sequence, n), replace=False))
+        with np.load(gd / seqio.FRAMES) as fz:
+            depth, mask = fz["depth"][pick], fz["mask"][pick]
+        parts.append(dict(
+            images=np.stack([seqio.read_rgb(files[i]) for i in pick]), K=cams["K"][pick],
+            R=cams["R"][pick], T=cams["T"][pick], depth=depth.astype(np.float32), masks=mask,
+            cloud=_read_points(gd / seqio.POINTS), n=len(pick), group=g))
+    if not parts:
+        raise ValueError("no held-out sequences: set n_heldout_sequences > 0 in the config")
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in ("images", "K", "R", "T", "depth", "masks")}
+    n = len(cat["images"])
+    return TestSet(
+        name="heldout-sequences", fit=np.ones(n, bool), test=np.ones(n, bool),
+        instance=np.concatenate([np.full(p["n"], i) for i, p in enumerate(parts)]),
+        clouds=[p["cloud"] for p in parts],
+        group=np.concatenate([np.full(p["n"], p["group"]) for p in parts]), **cat)

@@ -202,11 +202,11 @@ def extract_frames(source, out_dir, intrinsics: dict | None = None, cfg: FramesC
     n = len(sharp)
     if kind == "video":
         if n < 2:
-            raise ValueError(f"{source}: decoded {n} frame(s); a sequence needs at least 2 (the video is empty "
-                             "or truncated: re-export it)")
+            raise ValueError(f"{source}: decoded {n} frame(s); a sequence needs at least 2 (the video is "
+                             "empty or truncated: re-export it)")
         if count is not None and n < cfg.min_decoded_fraction * count - 1:
-            raise ValueError(f"{source}: the container announces {count} frames but only {n} decode; the file "
-                             "is truncated or corrupt (copy or re-export it completely)")
+            raise ValueError(f"{source}: the container announces {count} frames but only {n} decode; the "
+                             "file is truncated or corrupt (copy or re-export it completely)")
     sharp = np.asarray(sharp, dtype=np.float64)
 
     stride = cfg.stride
@@ -241,7 +241,8 @@ def extract_frames(source, out_dir, intrinsics: dict | None = None, cfg: FramesC
         K, k_hw = _intrinsics_K(intrinsics, src_hw)
         if abs(k_hw[1] / k_hw[0] - src_hw[1] / src_hw[0]) > 0.01:
             raise ValueError(f"intrinsics: they describe a {k_hw[1]}x{k_hw[0]} image but {source} is "
-                             f"{src_hw[1]}x{src_hw[0]} (another aspect ratio); fix width/height in intrinsics.json")
+                             f"{src_hw[1]}x{src_hw[0]} (another aspect ratio); fix width/height in "
+                             "intrinsics.json")
         K_work = scale_intrinsics(K, work_hw[1] / k_hw[1], work_hw[0] / k_hw[0])
         df.attrs["K"] = K_work.tolist()
         if intrinsics_path is not None:
@@ -251,8 +252,8 @@ def extract_frames(source, out_dir, intrinsics: dict | None = None, cfg: FramesC
     index_path = Path(index_path) if index_path is not None else out_dir.parent / "frames.parquet"
     index_path.parent.mkdir(parents=True, exist_ok=True)
     df.to_parquet(index_path, index=False)
-    log.info("%s: kept %d of %d frames (stride %d, sharpest of each window: %s) at %dx%d", source, len(keep), n,
-             stride, cfg.select_sharpest, work_hw[1], work_hw[0])
+    log.info("%s: kept %d of %d frames (stride %d, sharpest of each window: %s) at %dx%d", source, len(keep),
+             n, stride, cfg.select_sharpest, work_hw[1], work_hw[0])
     return df
 
 

@@ -46,9 +46,15 @@ STAGE_SECTIONS = {
     "rgbd": "vpdr.reconstruct.rgbd:RGBDConfig",
     "fuse": "vpdr.reconstruct.fuse:FuseConfig",
     "quality": "vpdr.reconstruct.quality:QualityConfig",
+    "model": "vpdr.models:ModelConfig",
+    "train": "vpdr.train:TrainConfig",
+    "augment": "vpdr.augment:AugmentConfig",
+    "align": "vpdr.baselines.align:AlignConfig",
+    "baselines": "vpdr.baselines.train:BaselineConfig",
+    "evaluate": "vpdr.evaluate.run:EvalConfig",
 }
 # runtime settings that come from the rule (``threads:``), never from config.yaml
-RUNTIME_FIELDS = {"threads"}
+RUNTIME_FIELDS = {"threads", "num_workers"}
 
 
 def stage_class(section: str):

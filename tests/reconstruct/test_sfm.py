@@ -52,8 +52,10 @@ def synth_car_sfm(tmp_path_factory):
     if not cache.exists():
         seq, gt = root / "seq", root / "gt"
         synth.generate_sequence("car", 0, seq, gt, synth.SynthConfig(), seed=0)
-        df = extract_frames(seq / seqio.VIDEO, root / "frames" / "images", seqio.read_intrinsics(
-            seq / seqio.INTRINSICS), FramesConfig(max_frames=None), index_path=root / "frames" / "frames.parquet")
+        intr = seqio.read_intrinsics(seq / seqio.INTRINSICS)
+        frames = root / "frames"
+        df = extract_frames(seq / seqio.VIDEO, frames / "images", intr, FramesConfig(max_frames=None),
+                            index_path=frames / "frames.parquet")
         sf = df[df.selected].source_frame.to_numpy()
         res = run_sfm(root / "frames" / "images", root / "sfm", np.array(df.attrs["K"]), SfMConfig(threads=2),
                       source_frames=sf)
@@ -140,15 +142,19 @@ def test_textureless_sequence_fails_with_a_reason(tmp_path, kind):
             y = np.linspace(0.0, 1.0, H)[:, None]
             img = np.repeat(np.clip(50 + 120 * x + 40 * y, 0, 255).astype(np.uint8)[..., None], 3, -1)
         seqio.write_rgb(d / seqio.frame_name(i), img)
-    log_path = tmp_path / "logs" / "colmap.log"
+    log_path = tmp_path / "logs" / "rule.log"
+    log_path.parent.mkdir()
+    log_path.write_text("a line the workflow wrote before\n")
     res = run_sfm(d, tmp_path / "work", intrinsics_matrix(120, 120, 63.5, 47.5), SfMConfig(threads=2),
                   log_path=log_path)
     assert res.status == "failed" and not res.ok
     assert "texture" in res.reason
     assert res.registered.sum() == 0 and res.registered.shape == (8,)
     assert np.isnan(res.R).all()
-    # COLMAP's own log reached the log file
-    assert "Feature extraction" in log_path.read_text() and res.log == log_path.read_text()
+    # COLMAP's own log is appended to the rule's log
+    text = log_path.read_text()
+    assert text.startswith("a line the workflow wrote before\n") and text.endswith(res.log)
+    assert "Feature extraction" in res.log
 
 
 def test_timeout_is_a_failed_sequence_not_an_exception(tmp_path):
@@ -188,7 +194,8 @@ TEMPLE_CFG = dict(max_step_ratio=float("inf"), threads=1)
 @pytest.fixture(scope="module")
 def temple_global(temple, tmp_path_factory):
     images, K, _, _, _ = temple
-    return run_sfm(images, tmp_path_factory.mktemp("temple_global"), K, SfMConfig(mapper="global", **TEMPLE_CFG))
+    return run_sfm(images, tmp_path_factory.mktemp("temple_global"), K,
+                   SfMConfig(mapper="global", **TEMPLE_CFG))
 
 
 @pytest.mark.slow
@@ -271,8 +278,8 @@ def test_same_input_gives_identical_poses(tmp_path):
     cfg = synth.SynthConfig(height=120, width=160, n_frames=(10, 10), arc_deg=(60.0, 60.0), gt_points=2000)
     synth.generate_sequence("car", 1, tmp_path / "seq", tmp_path / "gt", cfg, seed=0)
     K = seqio.read_intrinsics(tmp_path / "seq" / seqio.INTRINSICS)["K"]
-    runs = [run_sfm(tmp_path / "seq" / seqio.RGB_DIR, tmp_path / f"w{i}", K, SfMConfig(threads=2)) for i in range(2)]
-    a, b = runs
+    a, b = (run_sfm(tmp_path / "seq" / seqio.RGB_DIR, tmp_path / f"w{i}", K, SfMConfig(threads=2))
+            for i in range(2))
     assert a.registered.sum() >= 8, a.reason
     np.testing.assert_array_equal(a.registered, b.registered)
     np.testing.assert_array_equal(a.R, b.R)

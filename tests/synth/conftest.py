@@ -8,8 +8,17 @@ from vpdr.synth import SynthConfig, generate_sequence
 
 
 def tiny_config(**kw) -> SynthConfig:
-    base = dict(height=60, width=80, n_frames=(6, 6), max_step_deg=0.0, gt_points=4000, n_clutter=3, test_instances=2,
-                test_render_height=120, test_render_width=160)
+    base = dict(
+        height=60,
+        width=80,
+        n_frames=(6, 6),
+        max_step_deg=0.0,
+        gt_points=4000,
+        n_clutter=3,
+        test_instances=2,
+        test_render_height=120,
+        test_render_width=160,
+    )
     base.update(kw)
     return SynthConfig(**base)
 

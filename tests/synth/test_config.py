@@ -33,14 +33,50 @@ def test_from_yaml_like_dict():
 
 def test_cli_runs_a_sequence_and_the_oracle(tmp_path, caplog):
     s, g = tmp_path / "seq", tmp_path / "gt"
-    main(["sequence", "chair", "1", str(s), str(g), "--seed", "2", "--height", "30", "--width", "40",
-          "--n-frames", "3", "3", "--max-step-deg", "0", "--gt-points", "500", "--backdrop", "false", "--n-clutter", "0"])
+    main(
+        [
+            "sequence",
+            "chair",
+            "1",
+            str(s),
+            str(g),
+            "--seed",
+            "2",
+            "--height",
+            "30",
+            "--width",
+            "40",
+            "--n-frames",
+            "3",
+            "3",
+            "--max-step-deg",
+            "0",
+            "--gt-points",
+            "500",
+            "--backdrop",
+            "false",
+            "--n-clutter",
+            "0",
+        ]
+    )
     meta = json.loads((g / seqio.META).read_text())
     assert meta["n_frames"] == 3 and meta["scene"]["walls"] == 0
     cams = seqio.read_cameras(g / seqio.CAMERAS)
     assert cams["R"].shape == (3, 3, 3)
-    main(["oracle", str(s), str(g), str(tmp_path / "o.zarr"), "--category", "chair", "--sequence", "seq",
-          "--modality", "rgbd"])
+    main(
+        [
+            "oracle",
+            str(s),
+            str(g),
+            str(tmp_path / "o.zarr"),
+            "--category",
+            "chair",
+            "--sequence",
+            "seq",
+            "--modality",
+            "rgbd",
+        ]
+    )
     assert (tmp_path / "o.zarr").is_dir()
     with pytest.raises(SystemExit) as e:
         main(["testset", "--help"])
@@ -50,7 +86,9 @@ def test_cli_runs_a_sequence_and_the_oracle(tmp_path, caplog):
 def test_changing_image_size_keeps_the_instance(tmp_path):
     from vpdr.synth import generate_sequence
 
-    m1 = generate_sequence("car", 4, tmp_path / "a", tmp_path / "ga", tiny_config(height=30, width=40), seed=1)
+    m1 = generate_sequence(
+        "car", 4, tmp_path / "a", tmp_path / "ga", tiny_config(height=30, width=40), seed=1
+    )
     m2 = generate_sequence("car", 4, tmp_path / "b", tmp_path / "gb", tiny_config(), seed=1)
     assert m1["shape_params"] == m2["shape_params"]
     c1 = seqio.read_cameras(tmp_path / "ga" / seqio.CAMERAS)

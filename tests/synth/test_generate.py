@@ -37,8 +37,11 @@ def test_clean_depth_backprojects_onto_mesh(sequences, cat):
     fr = seqio.read_gt_frames(gt / seqio.FRAMES)
     d = []
     for i in range(len(cams["R"])):
-        d.append(_mesh_distance(gt, _world_points(fr["depth"][i], cams["K"][i], cams["R"][i], cams["T"][i],
-                                                  fr["mask"][i])))
+        d.append(
+            _mesh_distance(
+                gt, _world_points(fr["depth"][i], cams["K"][i], cams["R"][i], cams["T"][i], fr["mask"][i])
+            )
+        )
     d = np.concatenate(d)
     assert len(d) > 500  # the object is in view
     assert d.max() < 0.005 * meta["object_size"]
@@ -120,14 +123,18 @@ def test_instances_differ_in_shape():
         pa, _ = sample_surface_points(a, 3000, np.random.default_rng(0))
         sc = o3d.t.geometry.RaycastingScene(device=o3d.core.Device("CPU:0"))
         sc.add_triangles(b.tensor_mesh())
-        assert np.percentile(sc.compute_distance(o3d.core.Tensor(pa.astype(np.float32))).numpy(), 90) \
+        assert (
+            np.percentile(sc.compute_distance(o3d.core.Tensor(pa.astype(np.float32))).numpy(), 90)
             > 0.01 * a.size
+        )
 
 
 def test_canonical_frame_front_is_plus_x():
     car = make_instance_for("car", "train", 2, 0)
-    lights = {lab: np.concatenate([p.vertices for p in car.parts if p.label == lab]) for lab in
-              ("light_front", "light_rear")}
+    lights = {
+        lab: np.concatenate([p.vertices for p in car.parts if p.label == lab])
+        for lab in ("light_front", "light_rear")
+    }
     assert lights["light_front"][:, 0].min() > 0 > lights["light_rear"][:, 0].max()
     chair = make_instance_for("chair", "train", 2, 0)
     back = np.concatenate([p.vertices for p in chair.parts if p.label == "back"])

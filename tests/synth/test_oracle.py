@@ -14,8 +14,9 @@ from vpdr.synth import write_oracle_store
 @pytest.mark.parametrize("cat, modality", [("car", "rgb"), ("chair", "rgbd")])
 def test_undoing_the_gauge_recovers_gt(tmp_path, sequences, cat, modality):
     seq, gt, meta = sequences[cat]
-    path = write_oracle_store(seq, gt, tmp_path / "s.zarr", category=cat, sequence="seq000", modality=modality,
-                              seed=3)
+    path = write_oracle_store(
+        seq, gt, tmp_path / "s.zarr", category=cat, sequence="seq000", modality=modality, seed=3
+    )
     d = read_store(path)
     cams = seqio.read_cameras(gt / seqio.CAMERAS)
     fr = seqio.read_gt_frames(gt / seqio.FRAMES)

@@ -71,7 +71,9 @@ def test_frames_have_many_sift_keypoints_on_object_and_background():
         cfg = SynthConfig()
         inst = make_instance_for(cat, "train", 0, 0)
         path = walkaround(np.random.default_rng(2), cfg, inst.centre, inst.size)
-        sc = build_scene(inst, cfg, np.random.default_rng(3), path["radius_mean"], float(path["eye"][:, 2].max()))
+        sc = build_scene(
+            inst, cfg, np.random.default_rng(3), path["radius_mean"], float(path["eye"][:, 2].max())
+        )
         K = intrinsics_from_fov(cfg.width, cfg.height, cfg.fov_deg)
         out = sc.render(K, path["R"][0], path["T"][0], cfg.height, cfg.width, np.random.default_rng(0), 1.5)
         kp = cv2.SIFT_create().detect(cv2.cvtColor(out["rgb"], cv2.COLOR_RGB2GRAY), None)

@@ -42,7 +42,9 @@ def test_pnp_pose_reprojects_vertices_into_the_crop(testset, cat):
         np.testing.assert_allclose(K, ann["K_std"])
         assert K[0, 2] == (cfg.test_width - 1) / 2 and K[0, 0] == cfg.test_focal
         uv, z = project(K, transform_points(R, T, V))
-        uv_true, _ = project(np.array(r["K_crop"]), transform_points(np.array(r["R_true"]), np.array(r["T_true"]), V))
+        uv_true, _ = project(
+            np.array(r["K_crop"]), transform_points(np.array(r["R_true"]), np.array(r["T_true"]), V)
+        )
         e = np.linalg.norm(uv - uv_true, axis=1)
         assert np.sqrt(np.mean(e**2)) == pytest.approx(r["pnp_reproj_err_px"], rel=1e-6)
         errs.append(r["pnp_reproj_err_px"])
@@ -53,7 +55,9 @@ def test_pnp_pose_reprojects_vertices_into_the_crop(testset, cat):
         assert us.min() >= uv[:, 0].min() - 2 and us.max() <= uv[:, 0].max() + 2
         assert vs.min() >= uv[:, 1].min() - 2 and vs.max() <= uv[:, 1].max() + 2
         # the crop is around the object: margins on both sides
-        assert 0 < us.min() and us.max() < cfg.test_width - 1 or 0 < vs.min() and vs.max() < cfg.test_height - 1
+        assert (
+            0 < us.min() and us.max() < cfg.test_width - 1 or 0 < vs.min() and vs.max() < cfg.test_height - 1
+        )
     assert np.median(errs) < 1.0 and np.max(errs) < 3.0
 
 
@@ -84,7 +88,12 @@ def test_crop_intrinsics_are_exact(rng):
     vv, uu = np.unravel_index(np.argmax(crop), crop.shape)
     # the blob of the resized pixel peaks at the predicted position (2x upscale, bilinear)
     w = crop.astype(float)
-    assert np.hypot((w * np.arange(120)).sum() / w.sum() - u_c, (w * np.arange(90)[:, None]).sum() / w.sum() - v_c) < 0.05
+    assert (
+        np.hypot(
+            (w * np.arange(120)).sum() / w.sum() - u_c, (w * np.arange(90)[:, None]).sum() / w.sum() - v_c
+        )
+        < 0.05
+    )
     assert abs(uu - u_c) <= 1 and abs(vv - v_c) <= 1
 
 

@@ -53,7 +53,8 @@ class AugmentConfig:
     #   occludes nor colours the pixel)
     fill_cracks: bool = True  # fill 1-pixel cracks inside surfaces: a hole pixel whose 3x3
     #   neighbourhood has >= crack_min_neighbours non-hole pixels that all agree in depth
-    crack_min_neighbours: int = 7  # non-hole neighbours (of 8) needed to fill a crack
+    crack_min_neighbours: int = 6  # non-hole neighbours (of 8) needed to fill a crack (6: a pixel of a
+    #   straight 1-pixel crack line, whose 2 neighbours along the line are holes too)
     crack_tolerance: float = 0.02  # neighbours agree if (z_max - z_min) <= tol * z_min
     hole_value: float = 0.0  # value written into every channel of hole pixels (they stay marked)
 

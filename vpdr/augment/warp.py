@@ -81,29 +81,26 @@ def _target_depth_gradient(uv, z, ok, max_rel_step: float = 0.5):
     big = torch.full((), torch.inf, dtype=z.dtype, device=z.device)
 
     def diffs(dim):
-        # forward and backward differences along dim (2 = x, 1 = y), invalid -> inf depth change
+        # one-sided differences along dim (2 = source x, 1 = source y); F pads keep the shape
         n = z.shape[dim]
-        fwd_ok = torch.zeros_like(ok)
-        bwd_ok = torch.zeros_like(ok)
-        sl = [slice(None)] * 3
-        a, b = list(sl), list(sl)
-        a[dim], b[dim] = slice(0, n - 1), slice(1, n)
-        pair_ok = ok[tuple(a)] & ok[tuple(b)]
-        fwd_ok[tuple(a)] = pair_ok
-        bwd_ok[tuple(b)] = pair_ok
-        dz = z[tuple(b)] - z[tuple(a)]
-        duv = uv[tuple(a + [slice(None)])] * 0 + uv[tuple(b + [slice(None)])] - uv[tuple(a + [slice(None)])]
-        dz_f, dz_b = torch.zeros_like(z), torch.zeros_like(z)
-        du_f, du_b = torch.zeros_like(uv), torch.zeros_like(uv)
-        dz_f[tuple(a)], dz_b[tuple(b)] = dz, dz
-        du_f[tuple(a + [slice(None)])], du_b[tuple(b + [slice(None)])] = duv, duv
-        af = torch.where(fwd_ok, dz_f.abs(), big)
-        ab = torch.where(bwd_ok, dz_b.abs(), big)
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[dim], hi[dim] = slice(0, n - 1), slice(1, n)
+        lo, hi = tuple(lo), tuple(hi)
+        dz = torch.zeros_like(z)
+        dz_b = torch.zeros_like(z)
+        du = torch.zeros_like(uv)
+        du_b = torch.zeros_like(uv)
+        ok_f = torch.zeros_like(ok)
+        ok_b = torch.zeros_like(ok)
+        step_z, step_uv, step_ok = z[hi] - z[lo], uv[hi] - uv[lo], ok[hi] & ok[lo]
+        dz[lo], du[lo], ok_f[lo] = step_z, step_uv, step_ok  # forward: to the next pixel
+        dz_b[hi], du_b[hi], ok_b[hi] = step_z, step_uv, step_ok  # backward: from the previous one
+        af = torch.where(ok_f, dz.abs(), big)
+        ab = torch.where(ok_b, dz_b.abs(), big)
         use_f = af <= ab
-        dzs = torch.where(use_f, dz_f, dz_b)
-        dus = torch.where(use_f[..., None], du_f, du_b)
-        good = torch.minimum(af, ab) <= max_rel_step * z
-        return dzs, dus, good
+        return (torch.where(use_f, dz, dz_b), torch.where(use_f[..., None], du, du_b),
+                torch.minimum(af, ab) <= max_rel_step * z)
 
     dzx, dux, okx = diffs(2)
     dzy, duy, oky = diffs(1)

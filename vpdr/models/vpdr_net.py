@@ -36,6 +36,9 @@ class VpDRNet(nn.Module):
       units and ``sigma_depth`` (B, H, W) its Laplace scale.
     - if ``K`` (B, 3, 3) is given and the network has Phi_pcl, the outputs of
       :meth:`complete_pointcloud` are added.
+
+    R_hat is predicted in the continuous 6D parametrization of Zhou et al. (2019) by default
+    (``config.rotation``; the reasons are in :mod:`vpdr.models.heads`).
     """
 
     def __init__(self, config: ModelConfig | None = None):

@@ -6,7 +6,8 @@ for each reference frame, OpenCV's semi-global matching (SGBM) on the rectified 
 several neighbouring frames, each pair's disparity turned into z-depth in the reference camera,
 then fused across neighbours (median of the estimates that agree) with a per-pixel confidence
 (the fraction of neighbours that agree) and a validity mask (textureless pixels are invalid).
-:func:`patch_match_available` tells whether COLMAP's PatchMatch could be used instead.
+:func:`patch_match_available` tells whether COLMAP's PatchMatch can be used instead, and
+:func:`patch_match_depth` runs it on the SfM model (CUDA builds of pycolmap only).
 
 Measured on the synthetic car (FACTS): 0.5-0.6% median abs-rel error on 99% of object pixels,
 0.065 s per pair, with ``stereoRectify(flags=0, alpha=0.5)``, a negative ``minDisparity`` and the
@@ -21,6 +22,7 @@ import logging
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -74,6 +76,70 @@ def patch_match_available() -> bool:
     return bool(getattr(pycolmap, "has_cuda", False))
 
 
+def read_colmap_array(path) -> np.ndarray:
+    """Read a COLMAP dense array (``stereo/depth_maps/*.bin``): a ``width&height&channels&`` text
+    header, then float32 values in column-major order. Returns (H, W) or (H, W, C) float32."""
+    with open(path, "rb") as f:
+        header = b""
+        while header.count(b"&") < 3:
+            c = f.read(1)
+            if not c:
+                raise ValueError(f"{path}: not a COLMAP array (header ends early)")
+            header += c
+        w, h, c = (int(x) for x in header.split(b"&")[:3])
+        data = np.fromfile(f, dtype=np.float32)
+    if data.size != w * h * c:
+        raise ValueError(f"{path}: header says {w}x{h}x{c} values, file holds {data.size}")
+    arr = data.reshape((w, h, c), order="F").transpose(1, 0, 2)
+    return arr[..., 0] if c == 1 else arr
+
+
+def patch_match_depth(model_dir, image_dir, workspace, image_names: list[str], shape_hw: tuple[int, int],
+                      threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """COLMAP PatchMatch stereo on an SfM model (pycolmap built with CUDA only).
+
+    Runs COLMAP's undistortion into ``workspace``, PatchMatch with geometric consistency, and reads
+    the filtered geometric depth maps. For PINHOLE / SIMPLE_PINHOLE models the undistorted camera
+    is the input camera, so the depth maps line up with the input frames.
+
+    Args:
+        model_dir: the kept COLMAP model (``SfMResult.model_dir``).
+        image_dir: the frames the model was built from.
+        workspace: scratch folder for COLMAP's dense workspace.
+        image_names: (N,) frame file names, the output order.
+        shape_hw: (H, W) of the frames.
+
+    Returns:
+        D (N, H, W) float32 z-depth (SfM units, 0 = invalid); conf (N, H, W) float32, 1 where
+        COLMAP's geometric-consistency filter kept the pixel, else 0.
+
+    Raises:
+        RuntimeError from pycolmap when it has no CUDA ("requires CUDA or HIP").
+    """
+    import pycolmap
+
+    ws = Path(workspace)
+    ws.mkdir(parents=True, exist_ok=True)
+    pycolmap.undistort_images(str(ws), str(model_dir), str(image_dir), num_threads=threads)
+    opt = pycolmap.PatchMatchOptions()
+    opt.geom_consistency = True
+    opt.filter = True
+    opt.num_threads = threads
+    pycolmap.patch_match_stereo(str(ws), options=opt)
+    N, (H, W) = len(image_names), shape_hw
+    D = np.zeros((N, H, W), np.float32)
+    for i, name in enumerate(image_names):
+        f = ws / "stereo" / "depth_maps" / f"{name}.geometric.bin"
+        if not f.exists():
+            continue  # unregistered frame
+        d = read_colmap_array(f)
+        if d.shape != (H, W):
+            raise ValueError(f"{f}: depth map {d.shape} does not match the frames {(H, W)} (a distorted "
+                             "camera model was undistorted to another size)")
+        D[i] = np.where(np.isfinite(d) & (d > 0), d, 0.0)
+    return D, (D > 0).astype(np.float32)
+
+
 def _grey(img: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
 
@@ -100,8 +166,8 @@ def _visible_points(K, R, T, P, H, W):
     return X[inside]
 
 
-def pair_depth(grey_ref: np.ndarray, grey_src: np.ndarray, K: np.ndarray, R_rel: np.ndarray, T_rel: np.ndarray,
-               X_ref: np.ndarray, cfg: DenseConfig) -> np.ndarray | None:
+def pair_depth(grey_ref: np.ndarray, grey_src: np.ndarray, K: np.ndarray, R_rel: np.ndarray,
+               T_rel: np.ndarray, X_ref: np.ndarray, cfg: DenseConfig) -> np.ndarray | None:
     """Z-depth of the reference frame from one rectified stereo pair.
 
     Args:
@@ -283,10 +349,9 @@ def dense_depth(images: np.ndarray, K: np.ndarray, R: np.ndarray, T: np.ndarray,
     if cfg.method not in ("auto", "sgbm"):
         raise ValueError(f"DenseConfig.method: expected 'auto' or 'sgbm', got {cfg.method!r}")
     if cfg.method == "auto" and patch_match_available():
-        # pycolmap with CUDA: PatchMatch would apply here; it needs a COLMAP workspace (undistorted
-        # images + sparse model) that this array API does not have, so the SGBM path still runs.
-        log.warning("pycolmap has CUDA, but dense_depth runs SGBM; use COLMAP PatchMatch on the SfM "
-                    "workspace for GPU dense stereo")
+        # PatchMatch needs COLMAP's workspace (the SfM model and the frame files), which this
+        # array API does not have: the caller runs patch_match_depth on SfMResult.model_dir.
+        log.warning("pycolmap has CUDA: patch_match_depth(SfMResult.model_dir, ...) can replace SGBM here")
 
     D = np.zeros((N, H, W), np.float32)
     conf = np.zeros((N, H, W), np.float32)

@@ -184,7 +184,8 @@ def _merge_depth(D, D_conf, K, R, T, cfg: FuseConfig, voxel: float):
             batch.append(X @ Rc[i].T + Tc[i])
             n_batch += len(X)
         if n_batch > 3_000_000 or (i == len(D) - 1 and batch):
-            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(batch + [np.asarray(merged.points)])))
+            allp = np.concatenate(batch + [np.asarray(merged.points)])
+            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(allp))
             merged = pc.voxel_down_sample(voxel)
             batch, n_batch = [], 0
     return np.asarray(merged.points)

@@ -233,7 +233,12 @@ def fuse_store_cloud(store_path, out_ply, cfg, ground_truth=None) -> dict:
 
     s = open_store(store_path)
     if len(s) < 2:
-        raise ValueError(f"{store_path}: no reconstructed frames to fuse ({s.attrs['quality'].get('failure')})")
+        # a failed reconstruction (excluded by the quality gate): an empty cloud keeps the DAG whole
+        reason = s.attrs["quality"].get("failure", "fewer than 2 frames")
+        log.warning("%s: nothing to fuse (%s); writing an empty cloud", store_path, reason)
+        Path(out_ply).write_text("ply\nformat ascii 1.0\nelement vertex 0\nproperty double x\n"
+                                 "property double y\nproperty double z\nend_header\n")
+        return {"n_points": 0, "failure": reason}
     P = s.poses()
     pts, info = fuse_pointcloud(s["D"][...], s["D_conf"][...], P["K"], P["R"], P["T"], cfg)
     write_ply(out_ply, pts)

@@ -55,9 +55,11 @@ DEVICE = "CPU:0"  # Open3D defaults some constructors to CUDA:0; the only device
 class RGBDConfig:
     """Options of :func:`track_rgbd`. Lengths in metres (RGBD depth is metric)."""
 
-    method: str = "frame_to_model"
-    """Tracker: ``"frame_to_model"`` (TSDF model, PointToPlane) or ``"hybrid"`` (colour+depth
-    odometry against keyframes + pose graph with loop closures)."""
+    method: str = "hybrid"
+    """Tracker: ``"hybrid"`` (colour+depth odometry against keyframes + pose graph with loop
+    closures; meets the targets on 7-Scenes and on the synthetic chairs) or ``"frame_to_model"``
+    (TSDF model, PointToPlane; good on 7-Scenes, loses the synthetic chairs). See
+    benchmarks/results/rgbd.csv."""
     fallback: bool = True
     """When a frame fails with the chosen tracker, retry it with the other one before predicting it."""
     working_scale: float = 0.5
@@ -83,8 +85,9 @@ class RGBDConfig:
     trunc_voxel_multiplier: float = 4.0
     """TSDF truncation in voxels (4 cm at 1 cm voxels: below the thickness of thin parts, e.g. 5 cm
     chair legs; 8 voxels ruined them)."""
-    block_count: int = 40000
-    """Initial number of 16^3 voxel blocks of the hash map (it grows when needed)."""
+    block_count: int = 4000
+    """Initial number of 16^3 voxel blocks of the hash map; it grows when needed, and each block is
+    allocated up front (40000 blocks: 2.7 GB peak; 7-Scenes frames 0-149 at 1 cm use 1109)."""
     icp_distance: float = 0.07
     """Maximum point-to-model distance (metres) of an ICP correspondence."""
     f2m_iterations: tuple[int, ...] = (6, 3, 1)
@@ -386,14 +389,18 @@ def track_rgbd(colors, depths, K, cfg: RGBDConfig | None = None, name: str = "se
     colors, depths, K = _resize(colors, depths, K, cfg.working_scale)
     dev = o3c.Device(DEVICE)
     N = len(depths)
+    book = _Bookkeeping(N, cfg.method, cfg, name)
+    t0 = time.perf_counter()
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        t0 = time.perf_counter()
-        if cfg.method == "frame_to_model":
-            out = _track_frame_to_model(colors, depths, K, cfg, dev, name)
-        else:
-            out = _track_hybrid(colors, depths, K, cfg, dev, name)
-        out.timings["total"] = time.perf_counter() - t0
-        out.timings["seconds_per_frame"] = out.timings["total"] / N
+        try:
+            if cfg.method == "frame_to_model":
+                out = _track_frame_to_model(colors, depths, K, cfg, dev, name, book)
+            else:
+                out = _track_hybrid(colors, depths, K, cfg, dev, name, book)
+        except RuntimeError as e:  # an Open3D error outside a registration: stop, do not crash
+            out = book.stop(f"Open3D error at frame {book.current}: {_o3d_message(e)}")
+    out.timings["total"] = time.perf_counter() - t0
+    out.timings["seconds_per_frame"] = out.timings["total"] / N
     n_bad = int((~out.tracked).sum())
     log.info("%s: %s tracked %d/%d frames in %.1f s (%s)%s", name, cfg.method, N - n_bad, N,
              out.timings["total"], out.status, f": {out.reason}" if out.reason else "")
@@ -415,6 +422,7 @@ class _Bookkeeping:
         self.consecutive = 0
         self.failed: list[int] = []
         self.status, self.reason = "ok", ""
+        self.current = 0  # frame being processed (for error messages)
 
     def success(self, i, P, fit, rmse, used):
         self.P[i], self.fitness[i], self.rmse[i], self.used[i] = P, fit, rmse, used
@@ -430,12 +438,23 @@ class _Bookkeeping:
         log.warning("%s: frame %d not tracked (%s); predicted with constant velocity", self.name, i, why)
         if self.consecutive >= self.cfg.max_consecutive_failures:
             self.status = "stopped"
-            self.reason = (f"tracking lost at frame {i - self.consecutive + 1}: {self.consecutive} consecutive "
-                           f"frames failed (last: {why}); frames from {i + 1} on not tracked")
+            self.reason = (f"tracking lost at frame {i - self.consecutive + 1}: {self.consecutive} "
+                           f"consecutive frames failed (last: {why}); frames from {i + 1} on not tracked")
             # Frames after the stop keep the last prediction but stay flagged untracked.
             self.P[i + 1:] = self.P[i]
             return True
         return False
+
+    def stop(self, why):
+        """Stop at the current frame: it and every later frame stay untracked."""
+        i = self.current
+        self.tracked[i:] = False
+        self.used[i:] = "stopped"
+        self.P[i:] = self.P[max(i - 1, 0)]
+        self.status = "stopped"
+        self.reason = f"{why}; frames from {i} on not tracked"
+        log.error("%s: %s", self.name, self.reason)
+        return self.result()
 
     def result(self, keyframes=(), loops=(), timings=None):
         if self.status == "ok" and self.failed:
@@ -447,15 +466,15 @@ class _Bookkeeping:
                           timings=timings or {})
 
 
-def _track_frame_to_model(colors, depths, K, cfg, dev, name):
+def _track_frame_to_model(colors, depths, K, cfg, dev, name, book):
     N = len(depths)
-    book = _Bookkeeping(N, "frame_to_model", cfg, name)
     f2m = _FrameToModel(colors, depths, K, cfg, dev)
     odo = _HybridOdometry(colors, depths, K, cfg, dev) if cfg.fallback else None
     f2m.integrate(0, book.P[0])
     last_good = 0
     t0 = time.perf_counter()
     for i in tqdm(range(1, N), desc=f"{name}: frame-to-model", disable=not sys.stderr.isatty()):
+        book.current = i
         if not _frame_usable(depths[i], cfg):
             if book.failure(i, "too few valid depth pixels"):
                 break
@@ -483,15 +502,15 @@ def _track_frame_to_model(colors, depths, K, cfg, dev, name):
     return book.result(timings={"tracking": time.perf_counter() - t0})
 
 
-def _track_hybrid(colors, depths, K, cfg, dev, name):
+def _track_hybrid(colors, depths, K, cfg, dev, name, book):
     N = len(depths)
-    book = _Bookkeeping(N, "hybrid", cfg, name)
     odo = _HybridOdometry(colors, depths, K, cfg, dev)
     f2m = None  # created lazily for the fallback
     keyframes = [0]
     edges = []  # (src, tgt, T_src_to_tgt, information, uncertain)
     t0 = time.perf_counter()
     for i in tqdm(range(1, N), desc=f"{name}: hybrid odometry", disable=not sys.stderr.isatty()):
+        book.current = i
         kf = keyframes[-1]
         if not _frame_usable(depths[i], cfg):
             if book.failure(i, "too few valid depth pixels"):
@@ -525,7 +544,8 @@ def _track_hybrid(colors, depths, K, cfg, dev, name):
         if f2m is not None:
             f2m.integrate(i, book.P[i])
         rel = np.linalg.inv(book.P[kf]) @ book.P[i]
-        if (_rot_angle_deg(rel) > cfg.keyframe_angle_deg or np.linalg.norm(rel[:3, 3]) > cfg.keyframe_translation
+        if (_rot_angle_deg(rel) > cfg.keyframe_angle_deg
+                or np.linalg.norm(rel[:3, 3]) > cfg.keyframe_translation
                 or book.fitness[i] < cfg.keyframe_min_fitness):
             keyframes.append(i)
     t_track = time.perf_counter() - t0
@@ -638,4 +658,5 @@ def _errors(R, T, R_ref, T_ref):
     er = np.degrees(geodesic_angle(R, R_ref))
     ec = np.linalg.norm(camera_centre(R, T) - camera_centre(R_ref, T_ref), axis=-1)
     return {"rot_med_deg": float(np.median(er)), "rot_mean_deg": float(np.mean(er)),
-            "centre_med": float(np.median(ec)), "centre_mean": float(np.mean(ec)), "rot_deg": er, "centre": ec}
+            "centre_med": float(np.median(ec)), "centre_mean": float(np.mean(ec)),
+            "rot_deg": er, "centre": ec}

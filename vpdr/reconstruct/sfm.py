@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -121,6 +122,7 @@ class SfMResult:
         status: "ok" or "failed"; reason: why it failed ("" when ok).
         timings: seconds of "extraction", "matching", "mapping" (child process wall clock).
         log: COLMAP's log text.
+        model_dir: folder of the kept COLMAP model (binary format), "" when there is none.
     """
 
     image_names: list[str]
@@ -145,6 +147,7 @@ class SfMResult:
     reason: str
     timings: dict = field(default_factory=dict)
     log: str = ""
+    model_dir: str = ""
 
     @property
     def registered_fraction(self) -> float:
@@ -246,7 +249,7 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
         work_dir: scratch folder for COLMAP's database and models (created; old contents replaced).
         K: (3, 3) known intrinsics in OpenCV convention (kept fixed), or None to estimate them.
         cfg: options.
-        log_path: file that receives COLMAP's log (default ``work_dir/colmap.log``).
+        log_path: file that COLMAP's log is appended to (default ``work_dir/colmap.log``).
         source_frames: (N,) source frame numbers of the frames (for the camera-step check when
             frames are unevenly spaced); default 0..N-1.
 
@@ -308,19 +311,23 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
         env[var] = str(cfg.threads)
     t0 = time.perf_counter()
     log.info("SfM on %d frames of %s (%s mapper), COLMAP log: %s", n, image_dir, cfg.mapper, log_path)
-    with open(log_path, "w") as logf:
+    # append: the rule's log may already hold the workflow's own lines
+    start = log_path.stat().st_size if log_path.exists() else 0
+    with open(log_path, "a") as logf:
         try:
             proc = subprocess.run([sys.executable, "-m", "vpdr.reconstruct.sfm", str(job_path)],
                                   stdout=logf, stderr=subprocess.STDOUT, env=env, timeout=cfg.timeout_s)
             rc, timed_out = proc.returncode, False
         except subprocess.TimeoutExpired:
             rc, timed_out = None, True
-    log_text = log_path.read_text(errors="replace")
+    with open(log_path, "rb") as f:
+        f.seek(start)
+        log_text = f.read().decode(errors="replace")
     wall = time.perf_counter() - t0
 
     reason = ""
     if timed_out:
-        reason = f"COLMAP did not finish within {cfg.timeout_s:.0f} s"
+        reason = f"COLMAP did not finish within {cfg.timeout_s:g} s (SfMConfig.timeout_s)"
     elif rc != 0:
         if rc < 0:
             try:
@@ -360,6 +367,7 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
         mapper=cfg.mapper, matching=info["matching"], n_pairs=int(info["n_pairs"]),
         step_ratio=res["step_ratio"], points_per_image=res["points_per_image"],
         status="failed" if reason else "ok", reason=reason, timings=timings, log=log_text,
+        model_dir=info.get("model_dir", ""),
     )
     if reason:
         log.warning("SfM on %s: %s", image_dir, reason)
@@ -403,8 +411,6 @@ def _colmap_job(job: dict) -> None:
             p.unlink()
     sparse = work / "sparse"
     if sparse.exists():
-        import shutil
-
         shutil.rmtree(sparse)
     sparse.mkdir(parents=True)
     timings = {}
@@ -520,6 +526,13 @@ def _colmap_job(job: dict) -> None:
         keys = sorted(models, key=lambda k: (-models[k].num_reg_images(), -models[k].num_points3D(), k))
         rec = models[keys[0]]
         info["best_model"] = int(keys[0])
+        # the kept model, for COLMAP's own tools (PatchMatch, export); models are written as sparse/<k>
+        model_dir = work / "model"
+        if model_dir.exists():
+            shutil.rmtree(model_dir)
+        model_dir.mkdir()
+        rec.write(str(model_dir))
+        info["model_dir"] = str(model_dir)
         info["other_model_sizes"] = [int(models[k].num_reg_images()) for k in keys[1:]]
         index = {name: i for i, name in enumerate(names)}
         for img in rec.images.values():

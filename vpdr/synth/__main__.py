@@ -31,15 +31,31 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
         opt = "--" + f.name.replace("_", "-")
         if typing.get_origin(hint) is tuple:
             args = typing.get_args(hint)
-            g.add_argument(opt, dest=f.name, type=args[0], nargs=len(args), default=None,
-                           metavar=tuple(a.__name__.upper() for a in args), help=f"default {f.default}")
+            g.add_argument(
+                opt,
+                dest=f.name,
+                type=args[0],
+                nargs=len(args),
+                default=None,
+                metavar=tuple(a.__name__.upper() for a in args),
+                help=f"default {f.default}",
+            )
         else:
-            g.add_argument(opt, dest=f.name, type=_bool if hint is bool else hint, default=None,
-                           help=f"default {f.default}")
+            g.add_argument(
+                opt,
+                dest=f.name,
+                type=_bool if hint is bool else hint,
+                default=None,
+                help=f"default {f.default}",
+            )
 
 
 def _config(ns: argparse.Namespace) -> SynthConfig:
-    kw = {f.name: getattr(ns, f.name) for f in dataclasses.fields(SynthConfig) if getattr(ns, f.name) is not None}
+    kw = {
+        f.name: getattr(ns, f.name)
+        for f in dataclasses.fields(SynthConfig)
+        if getattr(ns, f.name) is not None
+    }
     return SynthConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in kw.items()})
 
 
@@ -69,19 +85,29 @@ def main(argv=None) -> None:
     p.add_argument("--modality", choices=("rgb", "rgbd"), required=True)
     p.add_argument("--seed", type=int, default=0)
     ns = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if ns.verbose else logging.WARNING,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if ns.verbose else logging.WARNING,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+    )
     from vpdr.synth import generate_sequence, generate_testset, write_oracle_store
 
     if ns.cmd == "sequence":
         meta = generate_sequence(ns.category, ns.index, ns.seq_dir, ns.gt_dir, _config(ns), seed=ns.seed)
-        logging.getLogger(__name__).info(json.dumps({k: meta[k] for k in ("sequence", "n_frames", "object_size",
-                                                                            "path_radius")}))
+        logging.getLogger(__name__).info(
+            json.dumps({k: meta[k] for k in ("sequence", "n_frames", "object_size", "path_radius")})
+        )
     elif ns.cmd == "testset":
         generate_testset(ns.category, ns.out_dir, _config(ns), seed=ns.seed, n_images=ns.n_images)
     else:
-        write_oracle_store(ns.seq_dir, ns.gt_dir, ns.store_path, category=ns.category, sequence=ns.sequence,
-                           modality=ns.modality, seed=ns.seed)
+        write_oracle_store(
+            ns.seq_dir,
+            ns.gt_dir,
+            ns.store_path,
+            category=ns.category,
+            sequence=ns.sequence,
+            modality=ns.modality,
+            seed=ns.seed,
+        )
 
 
 if __name__ == "__main__":

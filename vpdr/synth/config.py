@@ -10,7 +10,7 @@ from dataclasses import dataclass
 class SynthConfig:
     """Generator settings. Lengths in metres, angles in degrees, image sizes in pixels.
 
-    Defaults are the toy demo (240x320 frames, 30-48 frames per sequence raised to 39-52 by
+    Defaults are the toy demo (240x320 frames, 30-48 frames per sequence raised to 54-72 by
     ``max_step_deg``, about 0.1 s per frame on one core).
     Ranges are ``(low, high)`` and are sampled uniformly per sequence (or per test image).
     """
@@ -20,8 +20,9 @@ class SynthConfig:
     width: int = 320  # frame width (pixels)
     fov_deg: float = 60.0  # horizontal field of view; fx = fy = width / 2 / tan(fov / 2), centred cx, cy
     n_frames: tuple[int, int] = (30, 48)  # frames per sequence, inclusive range
-    max_step_deg: float = 7.0  # more frames than n_frames if needed so that the azimuth step stays
-    #   below this (frame-to-frame RGBD odometry fails at ~9 deg steps); 0 = off
+    max_step_deg: float = 5.0  # more frames than n_frames if needed so that the azimuth step stays
+    #   below this (measured: hybrid RGBD odometry on chairs drifts 0.13-0.23 deg at 5 deg steps and
+    #   loses track at some 7-8 deg steps; SfM on cars is fine with 0 = off)
     fps: float = 10.0  # frame rate written into video.mp4
 
     # --- hand-held walk-around path (around the object's centre) ------------------------------
@@ -82,8 +83,16 @@ class SynthConfig:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field whose value is out of range."""
-        for name in ("height", "width", "test_height", "test_width", "test_render_height",
-                     "test_render_width", "gt_points", "test_instances"):
+        for name in (
+            "height",
+            "width",
+            "test_height",
+            "test_width",
+            "test_render_height",
+            "test_render_width",
+            "gt_points",
+            "test_instances",
+        ):
             if int(getattr(self, name)) <= 0:
                 raise ValueError(f"synth.{name}: must be a positive integer, got {getattr(self, name)!r}")
         for f in dataclasses.fields(self):
@@ -98,8 +107,20 @@ class SynthConfig:
         if not 0.0 < self.arc_deg[1] <= 360.0:
             raise ValueError(f"synth.arc_deg: expected within (0, 360], got {self.arc_deg}")
         if self.elevation_deg[0] - self.elevation_wobble_deg <= 0.0 or self.elevation_deg[1] >= 85.0:
-            raise ValueError("synth.elevation_deg: the camera must stay above the object centre's "
-                             f"horizon and below 85 deg, got {self.elevation_deg} +- {self.elevation_wobble_deg}")
+            raise ValueError(
+                "synth.elevation_deg: the camera must stay above the object centre's "
+                f"horizon and below 85 deg, got {self.elevation_deg} +- {self.elevation_wobble_deg}"
+            )
+        for name in (
+            "max_step_deg",
+            "jitter_frames",
+            "position_jitter",
+            "target_jitter",
+            "roll_jitter_deg",
+            "depth_dropout",
+        ):
+            if getattr(self, name) < 0:
+                raise ValueError(f"synth.{name}: must be >= 0, got {getattr(self, name)}")
         if self.n_clutter < 0:
             raise ValueError(f"synth.n_clutter: must be >= 0, got {self.n_clutter}")
         if not 0.0 <= self.ambient <= 1.0:

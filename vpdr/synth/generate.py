@@ -30,8 +30,10 @@ from vpdr.synth.shapes import CATEGORIES, Instance, make_instance, sample_surfac
 
 log = logging.getLogger(__name__)
 
-CANONICAL_FRAME = ("x forward, y left, z up; origin at the base centre (bounding-box centre in x, y; "
-                   "floor contact z = 0); metres")
+CANONICAL_FRAME = (
+    "x forward, y left, z up; origin at the base centre (bounding-box centre in x, y; "
+    "floor contact z = 0); metres"
+)
 _SPLITS = {"train": 0, "test": 1, "test_view": 2}
 _STREAMS = {"shape": 0, "scene": 1, "path": 2, "render": 3, "depth": 4, "points": 5, "view": 6}
 
@@ -150,15 +152,28 @@ def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConf
     cfg.validate()
     inst = make_instance_for(category, "train", index, seed)
     path = walkaround(make_rng(seed, category, "train", index, "path"), cfg, inst.centre, inst.size)
-    scene = build_scene(inst, cfg, make_rng(seed, category, "train", index, "scene"), path["radius_mean"],
-                        float(path["eye"][:, 2].max()))
+    scene = build_scene(
+        inst,
+        cfg,
+        make_rng(seed, category, "train", index, "scene"),
+        path["radius_mean"],
+        float(path["eye"][:, 2].max()),
+    )
     H, W, N = cfg.height, cfg.width, path["n_frames"]
     K = intrinsics_from_fov(W, H, cfg.fov_deg)
     rng_render = make_rng(seed, category, "train", index, "render")
     rng_depth = make_rng(seed, category, "train", index, "depth")
     seq_dir, gt_dir = Path(seq_dir), Path(gt_dir)
-    log.info("%s %d: %d frames %dx%d, size %.2f m, radius %.2f m", category, index, N, W, H, inst.size,
-             path["radius_mean"])
+    log.info(
+        "%s %d: %d frames %dx%d, size %.2f m, radius %.2f m",
+        category,
+        index,
+        N,
+        W,
+        H,
+        inst.size,
+        path["radius_mean"],
+    )
     depth_gt = np.zeros((N, H, W), np.float32)
     mask_gt = np.zeros((N, H, W), bool)
     valid_frac = []
@@ -176,8 +191,9 @@ def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConf
             valid_frac.append(float((noisy > 0).mean()))
         write_video(sdir / seqio.VIDEO, frames, cfg.fps)
         seqio.write_intrinsics(sdir / seqio.INTRINSICS, K, W, H)
-        seqio.write_cameras(gdir / seqio.CAMERAS, np.broadcast_to(K, (N, 3, 3)), path["R"], path["T"],
-                            np.arange(N))
+        seqio.write_cameras(
+            gdir / seqio.CAMERAS, np.broadcast_to(K, (N, 3, 3)), path["R"], path["T"], np.arange(N)
+        )
         seqio.write_gt_frames(gdir / seqio.FRAMES, depth_gt, mask_gt)
         write_instance_geometry(inst, gdir, cfg.gt_points, make_rng(seed, category, "train", index, "points"))
         meta = {
@@ -188,8 +204,10 @@ def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConf
             "n_frames": int(N),
             "height": H,
             "width": W,
-            "path": {k: path[k] for k in ("arc_deg", "start_azimuth_deg", "direction", "radius_mean",
-                                          "elevation_mean_deg")},
+            "path": {
+                k: path[k]
+                for k in ("arc_deg", "start_azimuth_deg", "direction", "radius_mean", "elevation_mean_deg")
+            },
             "path_radius": float(path["radius_mean"]),
             "scene": scene.info,
             "mask_fraction_mean": float(mask_gt.mean()),

@@ -28,8 +28,14 @@ log = logging.getLogger(__name__)
 MODALITIES = ("rgb", "rgbd")
 
 
-def oracle_gauge(category: str, sequence: str, modality: str, seed: int,
-                 scale_range: tuple[float, float] = (0.2, 5.0), translation_std: float = 2.0) -> dict:
+def oracle_gauge(
+    category: str,
+    sequence: str,
+    modality: str,
+    seed: int,
+    scale_range: tuple[float, float] = (0.2, 5.0),
+    translation_std: float = 2.0,
+) -> dict:
     """The random gauge of one sequence's oracle store (deterministic in its arguments).
 
     Returns:
@@ -46,8 +52,17 @@ def oracle_gauge(category: str, sequence: str, modality: str, seed: int,
     return {"R_h": R_h, "t_h": t_h, "lambda": lam}
 
 
-def write_oracle_store(seq_dir, gt_dir, store_path, category: str, sequence: str, modality: str, seed: int,
-                       scale_range: tuple[float, float] = (0.2, 5.0), translation_std: float = 2.0) -> Path:
+def write_oracle_store(
+    seq_dir,
+    gt_dir,
+    store_path,
+    category: str,
+    sequence: str,
+    modality: str,
+    seed: int,
+    scale_range: tuple[float, float] = (0.2, 5.0),
+    translation_std: float = 2.0,
+) -> Path:
     """Write the ground truth of one sequence as a vpdr.io store in a random gauge.
 
     Args:
@@ -73,8 +88,10 @@ def write_oracle_store(seq_dir, gt_dir, store_path, category: str, sequence: str
     files = seqio.list_frames(seq_dir / seqio.RGB_DIR)
     ids = cams["frame_ids"]
     if len(files) != len(ids) or len(frames["depth"]) != len(ids):
-        raise ValueError(f"{seq_dir}: {len(files)} rgb frames, {len(frames['depth'])} GT depth maps and "
-                         f"{len(ids)} GT cameras; expected equal counts")
+        raise ValueError(
+            f"{seq_dir}: {len(files)} rgb frames, {len(frames['depth'])} GT depth maps and "
+            f"{len(ids)} GT cameras; expected equal counts"
+        )
     if not np.allclose(cams["K"], intr["K"]):
         raise ValueError(f"{seq_dir}: intrinsics.json disagrees with {gt_dir / seqio.CAMERAS}")
     images = np.stack([seqio.read_rgb(files[i]) for i in ids])
@@ -83,16 +100,26 @@ def write_oracle_store(seq_dir, gt_dir, store_path, category: str, sequence: str
     T2 = lam * ((R @ t_h[:, None])[..., 0] + T)
     D = (frames["depth"] * lam).astype(np.float32)
     data = SequenceData(
-        K=cams["K"], R=R2, T=T2, D=D, D_conf=(D > 0).astype(np.float32), images=images,
-        frame_ids=ids.astype(np.int64), category=category, sequence=sequence, source="ground-truth",
+        K=cams["K"],
+        R=R2,
+        T=T2,
+        D=D,
+        D_conf=(D > 0).astype(np.float32),
+        images=images,
+        frame_ids=ids.astype(np.int64),
+        category=category,
+        sequence=sequence,
+        source="ground-truth",
         units="sfm-units" if modality == "rgb" else "metres",
         quality={
             "registered_fraction": 1.0,
             "modality": modality,
             "oracle_gauge": {
-                "R_h": R_h.tolist(), "t_h": t_h.tolist(), "lambda": lam,
+                "R_h": R_h.tolist(),
+                "t_h": t_h.tolist(),
+                "lambda": lam,
                 "definition": "canonical x = R_h (y / lambda) + t_h; R' = R R_h, T' = lambda (R t_h + T), "
-                              "D' = lambda D",
+                "D' = lambda D",
             },
         },
         masks=frames["mask"].astype(bool),

@@ -46,10 +46,14 @@ def walkaround(rng: np.random.Generator, cfg: SynthConfig, target: np.ndarray, s
     t = np.arange(n) / (n if full else n - 1)  # a full circle must not repeat its first view
     az = np.deg2rad(az0 + direction * arc * t)
     el_mid = float(rng.uniform(*cfg.elevation_deg))
-    el = np.deg2rad(el_mid + cfg.elevation_wobble_deg * np.sin(2 * np.pi * rng.uniform(0.5, 1.5) * t
-                                                                 + rng.uniform(0, 2 * np.pi)))
+    el = np.deg2rad(
+        el_mid
+        + cfg.elevation_wobble_deg * np.sin(2 * np.pi * rng.uniform(0.5, 1.5) * t + rng.uniform(0, 2 * np.pi))
+    )
     r0 = float(rng.uniform(*cfg.radius)) * size
-    r = r0 * (1.0 + cfg.radius_wobble * np.sin(2 * np.pi * rng.uniform(0.5, 1.5) * t + rng.uniform(0, 2 * np.pi)))
+    r = r0 * (
+        1.0 + cfg.radius_wobble * np.sin(2 * np.pi * rng.uniform(0.5, 1.5) * t + rng.uniform(0, 2 * np.pi))
+    )
     eye = target + r[:, None] * np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1)
     wrap = "wrap" if full else "nearest"
     eye = eye + smooth_noise(rng, (n, 3), cfg.jitter_frames, wrap) * cfg.position_jitter * r0
@@ -62,7 +66,16 @@ def walkaround(rng: np.random.Generator, cfg: SynthConfig, target: np.ndarray, s
     R = R_roll @ R
     T = (R_roll @ T[..., None])[..., 0]
     return {
-        "R": R, "T": T, "eye": eye, "azimuth_deg": np.rad2deg(az), "elevation_deg": np.rad2deg(el),
-        "radius": r, "n_frames": n, "arc_deg": arc, "start_azimuth_deg": az0, "direction": direction,
-        "radius_mean": r0, "elevation_mean_deg": el_mid,
+        "R": R,
+        "T": T,
+        "eye": eye,
+        "azimuth_deg": np.rad2deg(az),
+        "elevation_deg": np.rad2deg(el),
+        "radius": r,
+        "n_frames": n,
+        "arc_deg": arc,
+        "start_azimuth_deg": az0,
+        "direction": direction,
+        "radius_mean": r0,
+        "elevation_mean_deg": el_mid,
     }

@@ -76,8 +76,16 @@ class Scene:
         d_cam = depth_to_points(np.ones((height, width)), K)  # (u - cx) / fx, (v - cy) / fy, 1
         return camera_centre(R, T), d_cam @ R  # row-vector form of R^T d
 
-    def render(self, K: np.ndarray, R: np.ndarray, T: np.ndarray, height: int, width: int,
-               rng: np.random.Generator | None = None, rgb_noise_std: float = 0.0) -> dict:
+    def render(
+        self,
+        K: np.ndarray,
+        R: np.ndarray,
+        T: np.ndarray,
+        height: int,
+        width: int,
+        rng: np.random.Generator | None = None,
+        rgb_noise_std: float = 0.0,
+    ) -> dict:
         """Render one view.
 
         Args:
@@ -164,8 +172,9 @@ def _clutter_part(rng: np.random.Generator, centre_xy, size: float) -> Part:
     return cylinder("clutter", (x, y, h / 2), r, h, axis="z", resolution=20)
 
 
-def build_scene(inst: Instance, cfg: SynthConfig, rng: np.random.Generator, path_radius: float,
-                eye_height: float) -> Scene:
+def build_scene(
+    inst: Instance, cfg: SynthConfig, rng: np.random.Generator, path_radius: float, eye_height: float
+) -> Scene:
     """Place ``inst`` at the origin on a textured floor, with walls and clutter around the path.
 
     Args:
@@ -176,7 +185,9 @@ def build_scene(inst: Instance, cfg: SynthConfig, rng: np.random.Generator, path
     sun_az, sun_el = rng.uniform(0, 2 * np.pi), np.deg2rad(rng.uniform(35, 70))
     sun = np.array([np.cos(sun_el) * np.cos(sun_az), np.cos(sun_el) * np.sin(sun_az), np.sin(sun_el)])
     scene = Scene(inst, sun, cfg.ambient, cfg.shadows)
-    scene.add("object", inst.vertices, inst.triangles, ObjectTexture(inst, cfg.texture_scales), inst.triangle_part)
+    scene.add(
+        "object", inst.vertices, inst.triangles, ObjectTexture(inst, cfg.texture_scales), inst.triangle_part
+    )
     s = inst.size
     half = (cfg.backdrop_distance if cfg.backdrop else 3.5) * path_radius
     floor = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
@@ -195,9 +206,17 @@ def build_scene(inst: Instance, cfg: SynthConfig, rng: np.random.Generator, path
         rho = rng.uniform(1.25 * path_radius, max(r_out, 1.3 * path_radius))
         phi = rng.uniform(0, 2 * np.pi)
         part = _clutter_part(rng, (rho * np.cos(phi), rho * np.sin(phi)), s * rng.uniform(*cfg.clutter_size))
-        scene.add("clutter", part.vertices, part.triangles,
-                  PatternTexture(s, cfg.texture_scales, rng, sat=(0.3, 0.9), val=(0.3, 0.95)))
-        scene.info["clutter"].append({"centre": [float(rho * np.cos(phi)), float(rho * np.sin(phi))],
-                                      "extent": (part.vertices.max(0) - part.vertices.min(0)).tolist()})
+        scene.add(
+            "clutter",
+            part.vertices,
+            part.triangles,
+            PatternTexture(s, cfg.texture_scales, rng, sat=(0.3, 0.9), val=(0.3, 0.95)),
+        )
+        scene.info["clutter"].append(
+            {
+                "centre": [float(rho * np.cos(phi)), float(rho * np.sin(phi))],
+                "extent": (part.vertices.max(0) - part.vertices.min(0)).tolist(),
+            }
+        )
     scene.info.update({"floor": floor_kind, "floor_half_size": float(half), "sun": sun.tolist()})
     return scene

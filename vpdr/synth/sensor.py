@@ -8,8 +8,9 @@ import numpy as np
 from vpdr.synth.config import SynthConfig
 
 
-def sensor_depth(depth: np.ndarray, cos_incidence: np.ndarray, rng: np.random.Generator,
-                 cfg: SynthConfig) -> np.ndarray:
+def sensor_depth(
+    depth: np.ndarray, cos_incidence: np.ndarray, rng: np.random.Generator, cfg: SynthConfig
+) -> np.ndarray:
     """Noisy depth with holes, as a consumer RGBD camera returns it.
 
     Steps: depth-dependent Gaussian noise (``std = a + b (z - z0)^2``), disparity quantization
@@ -26,7 +27,9 @@ def sensor_depth(depth: np.ndarray, cos_incidence: np.ndarray, rng: np.random.Ge
         (H, W) float32 metres, 0 = hole.
     """
     if depth.shape != cos_incidence.shape or depth.ndim != 2:
-        raise ValueError(f"depth, cos_incidence: expected equal (H, W), got {depth.shape}, {cos_incidence.shape}")
+        raise ValueError(
+            f"depth, cos_incidence: expected equal (H, W), got {depth.shape}, {cos_incidence.shape}"
+        )
     z = depth.astype(np.float64)
     valid = z > 0
     a, b, z0 = cfg.depth_noise

@@ -24,8 +24,9 @@ CATEGORIES = ("car", "chair")
 
 # Unit-box corner order of open3d.geometry.TriangleMesh.create_box: vertex k sits at
 # (k & 1, (k >> 2) & 1, (k >> 1) & 1) -- see _hexahedron.
-_BOX_CORNERS = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 1], [1, 0, 1], [0, 1, 0], [1, 1, 0], [0, 1, 1],
-                         [1, 1, 1]], dtype=np.int64)
+_BOX_CORNERS = np.array(
+    [[0, 0, 0], [1, 0, 0], [0, 0, 1], [1, 0, 1], [0, 1, 0], [1, 1, 0], [0, 1, 1], [1, 1, 1]], dtype=np.int64
+)
 
 
 @dataclass
@@ -96,8 +97,10 @@ class Instance:
 
     def legacy_mesh(self) -> o3d.geometry.TriangleMesh:
         """The merged mesh as a legacy Open3D mesh (with triangle normals)."""
-        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(self.vertices),
-                                      o3d.utility.Vector3iVector(self.triangles.astype(np.int32)))
+        m = o3d.geometry.TriangleMesh(
+            o3d.utility.Vector3dVector(self.vertices),
+            o3d.utility.Vector3iVector(self.triangles.astype(np.int32)),
+        )
         m.compute_triangle_normals()
         m.compute_vertex_normals()
         return m
@@ -116,8 +119,11 @@ class Instance:
 
 
 def _from_o3d(label: str, mesh: o3d.geometry.TriangleMesh) -> Part:
-    return Part(label, np.asarray(mesh.vertices, dtype=np.float64).copy(),
-                np.asarray(mesh.triangles, dtype=np.int64).copy())
+    return Part(
+        label,
+        np.asarray(mesh.vertices, dtype=np.float64).copy(),
+        np.asarray(mesh.triangles, dtype=np.int64).copy(),
+    )
 
 
 def box(label: str, lo, hi) -> Part:
@@ -236,7 +242,9 @@ def build_car(p: dict) -> list[Part]:
     zf = z1 - p["nose_drop"] - 0.11  # below the bonnet's lowered front edge
     for sy in (-1, 1):
         y = sy * (W / 2 - 0.28)
-        parts.append(box("light_front", (L / 2 - 0.05, y - 0.16, zf - 0.07), (L / 2 + 0.012, y + 0.16, zf + 0.05)))
+        parts.append(
+            box("light_front", (L / 2 - 0.05, y - 0.16, zf - 0.07), (L / 2 + 0.012, y + 0.16, zf + 0.05))
+        )
         parts.append(box("light_rear", (-L / 2 - 0.012, y - 0.14, lz - 0.10), (-L / 2 + 0.05, y + 0.14, lz)))
     return parts
 
@@ -266,7 +274,9 @@ def build_chair(p: dict) -> list[Part]:
 
     def lean(x, z):  # rotate (x, z) about (xr, sh) by the tilt (backwards = towards -x)
         dz = z - sh
-        return xr + (x - xr) * np.cos(tilt) - dz * np.sin(tilt), sh + (x - xr) * np.sin(tilt) + dz * np.cos(tilt)
+        return xr + (x - xr) * np.cos(tilt) - dz * np.sin(tilt), sh + (x - xr) * np.sin(tilt) + dz * np.cos(
+            tilt
+        )
 
     def panel(label, y0, y1, za, zb):
         c = np.empty((2, 2, 2, 3))
@@ -288,8 +298,13 @@ def build_chair(p: dict) -> list[Part]:
         for sy in (-1, 1):
             y0 = sy * sw / 2 - (aw if sy > 0 else 0.0)
             parts.append(box("arm", (-sd / 2, y0, sh + ah - 0.035), (sd / 2 + 0.03, y0 + aw, sh + ah)))
-            parts.append(box("arm_post", (sd / 2 - 0.06, y0 + 0.01, sh - st / 2),
-                             (sd / 2 - 0.02, y0 + aw - 0.01, sh + ah - 0.02)))
+            parts.append(
+                box(
+                    "arm_post",
+                    (sd / 2 - 0.06, y0 + 0.01, sh - st / 2),
+                    (sd / 2 - 0.02, y0 + aw - 0.01, sh + ah - 0.02),
+                )
+            )
     return parts
 
 
@@ -331,8 +346,9 @@ def sample_surface_points(inst: Instance, n: int, rng: np.random.Generator) -> t
         own = inst.triangle_part[tri]
         for j, (pl, part) in enumerate(zip(planes, inst.parts, strict=True)):
             # only points inside the part's bounding box can be inside the part
-            cand = np.flatnonzero(keep & (own != j) & np.all((x > part.vertices.min(0))
-                                                            & (x < part.vertices.max(0)), axis=1))
+            cand = np.flatnonzero(
+                keep & (own != j) & np.all((x > part.vertices.min(0)) & (x < part.vertices.max(0)), axis=1)
+            )
             if len(cand):
                 inside = np.all(x[cand] @ pl[:, :3].T + pl[:, 3] < -1e-5, axis=1)
                 keep[cand[inside]] = False

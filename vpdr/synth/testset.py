@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 import logging
 import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -53,8 +52,9 @@ log = logging.getLogger(__name__)
 
 def standard_intrinsics(cfg: SynthConfig) -> np.ndarray:
     """The network's K_std (3, 3): focal ``test_focal``, principal point at the crop centre."""
-    return intrinsics_matrix(cfg.test_focal, cfg.test_focal, (cfg.test_width - 1) / 2.0,
-                             (cfg.test_height - 1) / 2.0)
+    return intrinsics_matrix(
+        cfg.test_focal, cfg.test_focal, (cfg.test_width - 1) / 2.0, (cfg.test_height - 1) / 2.0
+    )
 
 
 def crop_box(mask: np.ndarray, margin: float, aspect: float) -> tuple[np.ndarray, np.ndarray]:
@@ -74,8 +74,9 @@ def crop_box(mask: np.ndarray, margin: float, aspect: float) -> tuple[np.ndarray
     return bb, np.array([c[0] - w / 2, c[1] - h / 2, c[0] + w / 2, c[1] + h / 2])
 
 
-def crop_and_resize(image: np.ndarray, box: np.ndarray, out_hw: tuple[int, int], K: np.ndarray,
-                    nearest: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def crop_and_resize(
+    image: np.ndarray, box: np.ndarray, out_hw: tuple[int, int], K: np.ndarray, nearest: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Crop ``box`` (pixel edges) and resize it to ``out_hw``; returns the crop and its K.
 
     The map is the exact affine ``u' = s (u - x0) - 0.5`` (same for v), so the returned
@@ -87,13 +88,20 @@ def crop_and_resize(image: np.ndarray, box: np.ndarray, out_hw: tuple[int, int],
     src = image
     if not nearest and s < 1.0:  # pre-filter against aliasing when shrinking
         src = cv2.GaussianBlur(image, (0, 0), 0.5 * np.sqrt(1.0 / s**2 - 1.0))
-    out = cv2.warpAffine(src, M, (Wo, Ho), flags=cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE)
+    out = cv2.warpAffine(
+        src,
+        M,
+        (Wo, Ho),
+        flags=cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
     K_crop = scale_intrinsics(crop_intrinsics(K, box[0] + 0.5, box[1] + 0.5), s, s)
     return out, K_crop
 
 
-def pose_for_intrinsics(X: np.ndarray, uv: np.ndarray, K_std: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pose_for_intrinsics(
+    X: np.ndarray, uv: np.ndarray, K_std: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World-to-camera pose whose projection with ``K_std`` best matches ``uv`` (PnP).
 
     SQPnP (global) followed by Levenberg-Marquardt refinement of the reprojection error.
@@ -183,7 +191,9 @@ def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_imag
                 target = inst.centre + rng.normal(0.0, cfg.target_jitter * inst.size, 3)
                 roll = np.deg2rad(rng.normal(0.0, cfg.roll_jitter_deg))
                 K = intrinsics_from_fov(Wr, Hr, fov)
-                dist, R, T = _distance_for_crop_focal(inst, K, az, el, roll, target, rho * cfg.test_focal, cfg)
+                dist, R, T = _distance_for_crop_focal(
+                    inst, K, az, el, roll, target, rho * cfg.test_focal, cfg
+                )
                 lo, hi = inst.bbox  # cheap check before rendering: bounding box inside the image
                 corners = np.stack(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij"), -1).reshape(-1, 3)
                 uvc, zc = project(K, transform_points(R, T, corners))
@@ -200,37 +210,50 @@ def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_imag
                 raise RuntimeError(f"{category} test image {j}: no viewpoint showed the whole object")
             bb, box = crop_box(m, cfg.test_crop_margin, cfg.test_aspect)
             crop, K_crop = crop_and_resize(out["rgb"], box, (cfg.test_height, cfg.test_width), K)
-            mcrop, _ = crop_and_resize(m.astype(np.uint8) * 255, box, (cfg.test_height, cfg.test_width), K,
-                                       nearest=True)
+            mcrop, _ = crop_and_resize(
+                m.astype(np.uint8) * 255, box, (cfg.test_height, cfg.test_width), K, nearest=True
+            )
             uv, _ = project(K_crop, transform_points(R, T, inst.vertices))
             R_std, T_std, err = pose_for_intrinsics(inst.vertices, uv, K_std)
             name = seqio.frame_name(j)
             seqio.write_rgb(tmp / "images" / name, crop)
             if not cv2.imwrite(str(tmp / "masks" / name), mcrop):
                 raise OSError(f"{tmp / 'masks' / name}: could not write mask")
-            records.append({
-                "file": f"images/{name}",
-                "mask": f"masks/{name}",
-                "instance": ids[k],
-                "K": K_std.tolist(),
-                "R": R_std.tolist(),
-                "T": T_std.tolist(),
-                "bbox": bb.tolist(),
-                "crop_box": box.tolist(),
-                "K_crop": K_crop.tolist(),
-                "R_true": R.tolist(),
-                "T_true": T.tolist(),
-                "K_orig": K.tolist(),
-                "pnp_reproj_err_px": float(np.sqrt(np.mean(err**2))),
-                "pnp_reproj_err_max_px": float(err.max()),
-                "pnp_rotation_change_deg": float(np.rad2deg(geodesic_angle(R_std, R))),
-                "viewpoint": {"azimuth_deg": float(az), "elevation_deg": float(el), "distance": float(dist),
-                              "fov_deg": float(fov), "crop_focal_ratio": float(K_crop[0, 0] / cfg.test_focal)},
-            })
+            records.append(
+                {
+                    "file": f"images/{name}",
+                    "mask": f"masks/{name}",
+                    "instance": ids[k],
+                    "K": K_std.tolist(),
+                    "R": R_std.tolist(),
+                    "T": T_std.tolist(),
+                    "bbox": bb.tolist(),
+                    "crop_box": box.tolist(),
+                    "K_crop": K_crop.tolist(),
+                    "R_true": R.tolist(),
+                    "T_true": T.tolist(),
+                    "K_orig": K.tolist(),
+                    "pnp_reproj_err_px": float(np.sqrt(np.mean(err**2))),
+                    "pnp_reproj_err_max_px": float(err.max()),
+                    "pnp_rotation_change_deg": float(np.rad2deg(geodesic_angle(R_std, R))),
+                    "viewpoint": {
+                        "azimuth_deg": float(az),
+                        "elevation_deg": float(el),
+                        "distance": float(dist),
+                        "fov_deg": float(fov),
+                        "crop_focal_ratio": float(K_crop[0, 0] / cfg.test_focal),
+                    },
+                }
+            )
         errs = [r["pnp_reproj_err_px"] for r in records]
         if errs:
-            log.info("%s test set: %d images, PnP reprojection RMS median %.3f px, max %.3f px", category,
-                     len(records), float(np.median(errs)), float(np.max(errs)))
+            log.info(
+                "%s test set: %d images, PnP reprojection RMS median %.3f px, max %.3f px",
+                category,
+                len(records),
+                float(np.median(errs)),
+                float(np.max(errs)),
+            )
         ann = {
             "category": category,
             "seed": int(seed),

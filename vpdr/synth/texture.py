@@ -73,7 +73,9 @@ class SolidNoise:
         return np.clip(0.5 + (tot / norm - 0.5) * (1.0 + 0.35 * (octaves - 1)), 0.0, 1.0)
 
 
-def patterned(noise: SolidNoise, p: np.ndarray, colours: np.ndarray, freqs, contrast: float = 1.0) -> np.ndarray:
+def patterned(
+    noise: SolidNoise, p: np.ndarray, colours: np.ndarray, freqs, contrast: float = 1.0
+) -> np.ndarray:
     """Three-scale pattern: patches mixing colours[0]/[1], blobs of colours[2], dark and light
     speckles. ``freqs`` = (large, mid, fine) in cycles per metre. Returns (M, 3) albedo."""
     f0, f1, f2 = freqs
@@ -110,8 +112,9 @@ class ObjectTexture:
         self.part_zrange = np.stack([(p.vertices[:, 2].min(), p.vertices[:, 2].max()) for p in inst.parts])
         self.main = random_palette(rng)
         self.second = random_palette(rng, sat=(0.1, 0.6), val=(0.25, 0.7))
-        self.glass = np.stack([hsv(0.58 + rng.uniform(-0.05, 0.05), 0.35, 0.22), hsv(0.6, 0.25, 0.35),
-                               hsv(0.6, 0.1, 0.65)])
+        self.glass = np.stack(
+            [hsv(0.58 + rng.uniform(-0.05, 0.05), 0.35, 0.22), hsv(0.6, 0.25, 0.35), hsv(0.6, 0.1, 0.65)]
+        )
         self.rubber = np.stack([hsv(0, 0, 0.10), hsv(0, 0, 0.16), hsv(0, 0, 0.45)])
         self.metal = np.stack([hsv(0, 0, 0.55), hsv(0.6, 0.05, 0.72), hsv(0, 0, 0.3)])
         self.front_light = np.stack([hsv(0.14, 0.15, 0.95), hsv(0.12, 0.3, 0.9), hsv(0, 0, 1.0)])
@@ -121,9 +124,14 @@ class ObjectTexture:
         """Albedo (M, 3) at canonical points ``p`` (M, 3) lying on parts ``part`` (M,)."""
         out = patterned(self.noise, p, self.main, self.freqs)
         lab = np.array(self.labels)[part]
-        for name, pal in (("wheel", self.rubber), ("light_front", self.front_light),
-                          ("light_rear", self.rear_light), ("leg", self.second), ("back_post", self.second),
-                          ("arm_post", self.second)):
+        for name, pal in (
+            ("wheel", self.rubber),
+            ("light_front", self.front_light),
+            ("light_rear", self.rear_light),
+            ("leg", self.second),
+            ("back_post", self.second),
+            ("arm_post", self.second),
+        ):
             m = lab == name
             if m.any():
                 out[m] = patterned(self.noise, p[m], pal, self.freqs, contrast=0.8)
@@ -163,9 +171,13 @@ class FloorTexture:
             self.row = rng.uniform(10.0, 12.0)  # bay row period (m); the rest is driving lane
         else:
             h = rng.uniform(0.05, 0.1)
-            self.pal = np.stack([hsv(h, rng.uniform(0.4, 0.7), rng.uniform(0.45, 0.75)),
-                                 hsv(h + 0.02, rng.uniform(0.5, 0.8), rng.uniform(0.3, 0.55)),
-                                 hsv(h - 0.02, 0.6, 0.25)])
+            self.pal = np.stack(
+                [
+                    hsv(h, rng.uniform(0.4, 0.7), rng.uniform(0.45, 0.75)),
+                    hsv(h + 0.02, rng.uniform(0.5, 0.8), rng.uniform(0.3, 0.55)),
+                    hsv(h - 0.02, 0.6, 0.25),
+                ]
+            )
             self.plank_w = rng.uniform(0.12, 0.22)
             self.plank_l = rng.uniform(0.9, 1.6)
             self.tone = rng.uniform(0.75, 1.2, size=4096)
@@ -183,8 +195,11 @@ class FloorTexture:
         along = q[:, 0] / self.plank_l + 0.37 * k
         seg = np.floor(along).astype(np.int64)
         tone = self.tone[(k * 7919 + seg * 104729) % len(self.tone)][:, None]
-        grain = smoothstep(0.3, 0.7, self.noise.fbm(
-            np.stack([q[:, 0] * 0.08, q[:, 1], p[:, 2]], 1), self.freqs[2], 2, channel=1))[:, None]
+        grain = smoothstep(
+            0.3,
+            0.7,
+            self.noise.fbm(np.stack([q[:, 0] * 0.08, q[:, 1], p[:, 2]], 1), self.freqs[2], 2, channel=1),
+        )[:, None]
         col = patterned(self.noise, p, self.pal, self.freqs, contrast=0.6) * tone * (0.85 + 0.3 * grain)
         seam = np.minimum((q[:, 1] / self.plank_w) % 1.0, 1 - (q[:, 1] / self.plank_w) % 1.0) * self.plank_w
         seam = np.minimum(seam, np.minimum(along % 1.0, 1 - along % 1.0) * self.plank_l)
@@ -195,8 +210,15 @@ class FloorTexture:
 class PatternTexture:
     """Walls and clutter: a random palette in the three-scale pattern."""
 
-    def __init__(self, size: float, scales, rng: np.random.Generator, coarser: float = 1.0,
-                 sat=(0.2, 0.7), val=(0.45, 0.9)):
+    def __init__(
+        self,
+        size: float,
+        scales,
+        rng: np.random.Generator,
+        coarser: float = 1.0,
+        sat=(0.2, 0.7),
+        val=(0.45, 0.9),
+    ):
         self.noise = SolidNoise(int(rng.integers(2**31 - 1)))
         self.freqs = tuple(s / (size * coarser) for s in scales)
         self.pal = random_palette(rng, sat=sat, val=val)

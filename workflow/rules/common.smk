@@ -22,6 +22,8 @@ except WorkflowError:
 wildcard_constraints:
     category="[a-z][a-z0-9_]*",
     sequence="[A-Za-z0-9][A-Za-z0-9_.-]*",
+    variant="vpdr|noprob|nodepth|noaug|chamfer",
+    supervision="aligned|supervised",
 
 
 SYNTH = "resources/synth"
@@ -112,10 +114,92 @@ def quality_files():
     return [f"results/reconstruction/{c}/{s}.json" for c in CATEGORIES for s in sequences(c)]
 
 
+# --- training ---------------------------------------------------------------------------------
+# Ablations of the paper (table 3, table A) as overrides of config sections.
+VARIANTS = {
+    "vpdr": {},
+    "noprob": {"train": {"prob": False}},
+    "nodepth": {"model": {"depth_branch": False}},
+    "noaug": {"augment": {"enabled": False}},
+    "chamfer": {"train": {"pcl_loss": "chamfer"}},
+}
+
+
+def _variant_section(wildcards, section):
+    return {**config[section], **VARIANTS[wildcards.variant].get(section, {})}
+
+
+def variant_model(wildcards):
+    return _variant_section(wildcards, "model")
+
+
+def variant_train(wildcards):
+    return _variant_section(wildcards, "train")
+
+
+def variant_augment(wildcards):
+    return _variant_section(wildcards, "augment")
+
+
+def store_path(category, sequence):
+    return f"results/stores/{config['training_stores']}/{category}/{sequence}.zarr"
+
+
+def training_inputs(wildcards):
+    """The training sequences' stores and, for reconstructions, their quality verdicts."""
+    c = wildcards.category
+    inputs = {"stores": [store_path(c, s) for s in train_sequences(c)]}
+    if config["training_stores"] == "recon":
+        inputs["quality"] = [f"results/reconstruction/{c}/{s}.json" for s in train_sequences(c)]
+    return inputs
+
+
+def train_clouds(category):
+    return [f"results/clouds/{category}/{s}.ply" for s in train_sequences(category)]
+
+
+def stage2_inputs(wildcards):
+    stage1 = "vpdr" if wildcards.variant == "chamfer" else wildcards.variant
+    return {**training_inputs(wildcards), "clouds": train_clouds(wildcards.category),
+            "stage1": f"results/models/{wildcards.category}/{stage1}/stage1.pt"}
+
+
+def alignment_inputs(wildcards):
+    return {**training_inputs(wildcards), "clouds": train_clouds(wildcards.category)}
+
+
+def vpnet_inputs(wildcards):
+    inputs = training_inputs(wildcards)
+    if wildcards.supervision == "aligned":
+        inputs["alignment"] = f"results/alignment/{wildcards.category}.json"
+    else:
+        if not has_ground_truth():
+            raise WorkflowError("VPNet fully supervised needs ground-truth poses (synthetic data only)")
+        inputs["ground_truth"] = [f"{SYNTH}/{wildcards.category}/ground_truth/{s}"
+                                  for s in train_sequences(wildcards.category)]
+    return inputs
+
+
+def evaluation_inputs(wildcards):
+    c = wildcards.category
+    m = f"results/models/{c}"
+    inputs = {**training_inputs(wildcards), "clouds": train_clouds(c), "vpdr": f"{m}/vpdr/stage2.pt",
+              "vpnet_aligned": f"{m}/vpnet_aligned/model.pt"}
+    for a in config["ablations"]:
+        inputs[a] = f"{m}/{a}/stage2.pt" if a == "chamfer" else f"{m}/{a}/stage1.pt"
+    if has_ground_truth():
+        inputs["vpnet_supervised"] = f"{m}/vpnet_supervised/model.pt"
+        inputs["testset"] = f"{SYNTH}/{c}/testset"
+        inputs["heldout_sequences"] = [f"{SYNTH}/{c}/sequences/{s}" for s in heldout_sequences(c)]
+        inputs["heldout_ground_truth"] = [f"{SYNTH}/{c}/ground_truth/{s}" for s in heldout_sequences(c)]
+    if category_config(c)["modality"] == "rgbd":
+        inputs["berhu"] = f"{m}/berhu/model.pt"
+    return inputs
+
+
+TABLES = ["results/tables/posest.csv", "results/tables/ablation.csv", "results/tables/completion.csv",
+          "results/tables/depth.csv", "results/figures/depth_rms.png"]
+
+
 def all_targets():
-    targets = ["results/reconstruction/quality.csv"]
-    for c in CATEGORIES:
-        targets += oracle_stores(c)
-        if config["data"]["source"] == "synthetic":
-            targets.append(f"{SYNTH}/{c}/testset")
-    return targets
+    return ["results/reconstruction/quality.csv", *TABLES]

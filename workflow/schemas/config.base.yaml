@@ -10,6 +10,19 @@ properties:
     type: integer
     description: Seed of every random draw (data generation, training, evaluation).
     default: 0
+  training_stores:
+    type: string
+    enum: [recon, oracle]
+    description: "Stores the networks train on: 'recon' (reconstructed, the paper's setting) or 'oracle' (the generator's ground truth in a random per-sequence gauge; synthetic data only)."
+    default: recon
+  ablations:
+    type: array
+    items:
+      type: string
+      enum: [noprob, nodepth, noaug, chamfer]
+    uniqueItems: true
+    description: "VpDR-Net ablations to train and evaluate (tables 3 and A): noprob, nodepth, noaug, chamfer."
+    default: [noprob, nodepth, noaug, chamfer]
   data:
     type: object
     additionalProperties: false

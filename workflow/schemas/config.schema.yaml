@@ -16,6 +16,30 @@ properties:
     type: integer
     description: Seed of every random draw (data generation, training, evaluation).
     default: 0
+  training_stores:
+    type: string
+    enum:
+    - recon
+    - oracle
+    description: 'Stores the networks train on: ''recon'' (reconstructed, the paper''s setting) or ''oracle''
+      (the generator''s ground truth in a random per-sequence gauge; synthetic data only).'
+    default: recon
+  ablations:
+    type: array
+    items:
+      type: string
+      enum:
+      - noprob
+      - nodepth
+      - noaug
+      - chamfer
+    uniqueItems: true
+    description: 'VpDR-Net ablations to train and evaluate (tables 3 and A): noprob, nodepth, noaug, chamfer.'
+    default:
+    - noprob
+    - nodepth
+    - noaug
+    - chamfer
   data:
     type: object
     additionalProperties: false
@@ -92,6 +116,24 @@ properties:
   quality:
     $ref: '#/$defs/quality'
     default: {}
+  model:
+    $ref: '#/$defs/model'
+    default: {}
+  train:
+    $ref: '#/$defs/train'
+    default: {}
+  augment:
+    $ref: '#/$defs/augment'
+    default: {}
+  align:
+    $ref: '#/$defs/align'
+    default: {}
+  baselines:
+    $ref: '#/$defs/baselines'
+    default: {}
+  evaluate:
+    $ref: '#/$defs/evaluate'
+    default: {}
 $defs:
   synth:
     type: object
@@ -117,6 +159,12 @@ $defs:
         default:
         - 30
         - 48
+      max_step_deg:
+        type: number
+        description: 'more frames than n_frames if needed so that the azimuth step stays below this (measured:
+          hybrid RGBD odometry on chairs drifts 0.13-0.23 deg at 5 deg steps and loses track at some 7-8
+          deg steps; SfM on cars is fine with 0 = off)'
+        default: 5.0
       fps:
         type: number
         description: frame rate written into video.mp4
@@ -149,16 +197,20 @@ $defs:
         default: 0.08
       position_jitter:
         type: number
-        description: per-frame camera position noise, std in path radii
-        default: 0.01
+        description: camera position noise, std in path radii
+        default: 0.02
       target_jitter:
         type: number
-        description: per-frame look-at target noise, std in object sizes
-        default: 0.02
+        description: look-at target noise, std in object sizes
+        default: 0.03
       roll_jitter_deg:
         type: number
-        description: per-frame roll about the optical axis, std
-        default: 1.5
+        description: roll about the optical axis, std
+        default: 2.0
+      jitter_frames:
+        type: number
+        description: 'smoothness of the jitter: Gaussian correlation length in frames (0 = iid)'
+        default: 3.0
       backdrop:
         type: boolean
         description: four textured walls around the scene (else sky beyond the floor)
@@ -246,7 +298,7 @@ $defs:
       test_focal:
         type: number
         description: focal of the network's standard intrinsics K_std at the crop size (px)
-        default: 200.0
+        default: 240.0
       test_render_height:
         type: integer
         description: full image rendered before cropping
@@ -267,12 +319,13 @@ $defs:
         default:
         - 5.0
         - 45.0
-      test_distance:
+      test_scale_jitter:
         type: array
-        description: camera distance in object sizes
+        description: 'crop focal / test_focal, log-uniform: the camera distance is set per view so that
+          the crop''s focal is near K_std''s (small PnP residual)'
         default:
-        - 1.1
-        - 1.8
+        - 0.85
+        - 1.18
       test_crop_margin:
         type: number
         description: the mask box is enlarged by this factor before fixing the aspect
@@ -336,9 +389,12 @@ $defs:
     properties:
       camera_model:
         type: string
-        description: Camera model COLMAP estimates when no intrinsics are given (with known K it is always
-          a fixed PINHOLE). SIMPLE_RADIAL's k1 is reported in SfMResult.camera_params but not in K.
-        default: PINHOLE
+        description: 'Camera model COLMAP estimates when no intrinsics are given (with known K it is always
+          a fixed PINHOLE). SIMPLE_PINHOLE (one focal, square pixels) keeps K a complete description of
+          the camera; with SIMPLE_RADIAL/RADIAL the distortion is only in SfMResult.camera_params and
+          the frames would need undistorting. On templeSR with estimated intrinsics: SIMPLE_PINHOLE and
+          SIMPLE_RADIAL 0.83 deg median rotation error; PINHOLE 0.52 deg but fx/fy off by 6%.'
+        default: SIMPLE_PINHOLE
       refine_known_intrinsics:
         type: boolean
         description: 'Refine known intrinsics in bundle adjustment (False: keep the calibration fixed).'
@@ -407,6 +463,12 @@ $defs:
         type: integer
         description: 'Reproducibility: COLMAP''s PRNG seed and its thread count (reaches every num_threads).'
         default: 0
+      deterministic_mapping:
+        type: boolean
+        description: 'Run the global mapper single-threaded even when threads > 1: its multi-threaded
+          solvers sum in a varying order (poses differed by 1e-15 between two runs with 2 threads on templeSR);
+          feature extraction, matching and the incremental mapper gave identical results with 2.'
+        default: true
       timeout_s:
         type: number
         description: Child-process wall-clock limit.
@@ -489,12 +551,14 @@ $defs:
       consistency:
         type: number
         description: 'Fusion: an estimate agrees when within `consistency` relative depth of the median;
-          a pixel is valid when at least `min_consistent` estimates agree (fewer if fewer neighbours exist).'
-        default: 0.01
+          a pixel is valid when at least `min_consistent` estimates agree (all of them where fewer exist)
+          and the agreeing ones are a majority of the pixel''s estimates.'
+        default: 0.02
       min_consistent:
         type: integer
         description: 'Fusion: an estimate agrees when within `consistency` relative depth of the median;
-          a pixel is valid when at least `min_consistent` estimates agree (fewer if fewer neighbours exist).'
+          a pixel is valid when at least `min_consistent` estimates agree (all of them where fewer exist)
+          and the agreeing ones are a majority of the pixel''s estimates.'
         default: 2
       texture_threshold:
         type: number
@@ -518,9 +582,10 @@ $defs:
     properties:
       method:
         type: string
-        description: 'Tracker: ``"frame_to_model"`` (TSDF model, PointToPlane) or ``"hybrid"`` (colour+depth
-          odometry against keyframes + pose graph with loop closures).'
-        default: frame_to_model
+        description: 'Tracker: ``"hybrid"`` (colour+depth odometry against keyframes + pose graph with
+          loop closures; meets the targets on 7-Scenes and on the synthetic chairs) or ``"frame_to_model"``
+          (TSDF model, PointToPlane; good on 7-Scenes, loses the synthetic chairs). See benchmarks/results/rgbd.csv.'
+        default: hybrid
       fallback:
         type: boolean
         description: When a frame fails with the chosen tracker, retry it with the other one before predicting
@@ -574,8 +639,9 @@ $defs:
         default: 4.0
       block_count:
         type: integer
-        description: Initial number of 16^3 voxel blocks of the hash map (it grows when needed).
-        default: 40000
+        description: 'Initial number of 16^3 voxel blocks of the hash map; it grows when needed, and each
+          block is allocated up front (40000 blocks: 2.7 GB peak; 7-Scenes frames 0-149 at 1 cm use 1109).'
+        default: 4000
       icp_distance:
         type: number
         description: Maximum point-to-model distance (metres) of an ICP correspondence.
@@ -626,7 +692,8 @@ $defs:
         default: 30.0
       loop_max_distance:
         type: number
-        description: '... and whose centres are closer than this (metres).'
+        description: '... and whose centres are closer than this fraction of the keyframe''s median depth
+          (the views then overlap).'
         default: 0.5
       loop_min_gap:
         type: integer
@@ -763,3 +830,473 @@ $defs:
         type: integer
         description: fewer usable frames than this cannot train a Siamese pair sampler
         default: 5
+  model:
+    type: object
+    additionalProperties: false
+    description: Hyper-parameters of :class:`vpdr.models.VpDRNet`. Defaults are the toy network. (vpdr.models.ModelConfig)
+    default: {}
+    properties:
+      height:
+        type: integer
+        description: Input image height in pixels (frames are resized/cropped to this before the network).
+        default: 60
+      width:
+        type: integer
+        description: Input image width in pixels.
+        default: 80
+      normalize_input:
+        type: boolean
+        description: Images come in [0, 1] RGB; subtract ``input_mean`` and divide by ``input_std`` inside
+          the model.
+        default: true
+      input_mean:
+        type: array
+        description: Per-channel mean (ImageNet statistics, the ResNet convention).
+        default:
+        - 0.485
+        - 0.456
+        - 0.406
+      input_std:
+        type: array
+        description: Per-channel standard deviation.
+        default:
+        - 0.229
+        - 0.224
+        - 0.225
+      base_width:
+        type: integer
+        description: Stem channels and bottleneck width of res2 (64 in ResNet-50); res3/res4 double it
+          each stage.
+        default: 16
+      blocks:
+        type: array
+        description: Bottleneck blocks in res2, res3, res4 ((3, 4, 6) in ResNet-50; res5 is not used).
+        default:
+        - 1
+        - 1
+        - 1
+      expansion:
+        type: integer
+        description: 'Bottleneck expansion: output channels = expansion * width (4 in ResNet).'
+        default: 4
+      hc_channels:
+        type: integer
+        description: 'Channels of the hypercolumn: res2/res3/res4 are mapped to this by 1x1 convs before
+          the sum (our choice; 256 in the paper preset = res2''s width, so two halving up-projections
+          give 64).'
+        default: 64
+      hc_size:
+        type:
+        - array
+        - 'null'
+        description: (h, w) the three feature maps are resized to; None = (height // 4, width // 4), res2's
+          size.
+        default: null
+      vp_channels:
+        type: array
+        description: Output channels of the 3 modified 3x3 downsampling residual blocks (our choice).
+        default:
+        - 64
+        - 128
+        - 128
+      rotation:
+        type: string
+        description: 'Rotation parametrization of R_hat: "6d" (Zhou et al. 2019, continuous; recommended)
+          or "quat".'
+        default: 6d
+      sigma_eps:
+        type: number
+        description: Added to every softplus sigma (sigma_R, sigma_T, sigma_depth) so NLLs stay bounded.
+        default: 0.001
+      sigma_init:
+        type: number
+        description: Initial value of the predicted sigmas (the bias of their softplus is set to hit it).
+        default: 1.0
+      depth_branch:
+        type: boolean
+        description: 'False = the NoDepth ablation: Phi_vp only, no depth head is built.'
+        default: true
+      depth_res_blocks:
+        type: integer
+        description: Standard (bottleneck) residual blocks on the HC before the up-projections (2 in the
+          paper).
+        default: 2
+      depth_channels:
+        type: array
+        description: 'Output channels of the 2x up-projection blocks (paper preset (128, 64): a 64-channel
+          map at input resolution after two blocks).'
+        default:
+        - 32
+        - 16
+      depth_init:
+        type: number
+        description: Initial predicted depth in the network's units (bias of the depth softplus).
+        default: 1.0
+      depth_dropout:
+        type: number
+        description: Dropout before the 1x1 depth/confidence convs; > 0 only for the BerHu-Net baseline's
+          MC dropout.
+        default: 0.0
+      pcl_branch:
+        type: boolean
+        description: Build the point-cloud completion network Phi_pcl (trained in stage 2).
+        default: true
+      pcl_width:
+        type: integer
+        description: Width of the per-point MLP_1 and of MLP_2 (our choice).
+        default: 128
+      pcl_blocks:
+        type: array
+        description: Residual fully connected blocks in MLP_1 (per point) and MLP_2 (after pooling).
+        default:
+        - 2
+        - 2
+      pcl_leak:
+        type: number
+        description: Leaky-ReLU slope in the residual FC blocks (0.2, after Tatarchenko et al.).
+        default: 0.2
+      n_support:
+        type: integer
+        description: M, the number of predicted support points S_hat (10^4 in the paper).
+        default: 512
+      pcl_points_train:
+        type: array
+        description: 'Leave-out during training: n input points drawn uniformly in [lo, hi] per batch
+          ((10^3, 10^4)).'
+        default:
+        - 250
+        - 2500
+      pcl_points_test:
+        type: integer
+        description: 'Leave-out at test time: fixed number of input points (10^4 in the paper).'
+        default: 2500
+      pcl_detach_inputs:
+        type: boolean
+        description: Stop gradients from Phi_pcl into depth, pose and HC (stage 2 trains Phi_pcl alone).
+        default: true
+  train:
+    type: object
+    additionalProperties: false
+    description: Options of both training stages and of the ablation switches. (vpdr.train.TrainConfig)
+    default: {}
+    properties:
+      steps:
+        type: integer
+        description: stage-1 optimizer steps
+        default: 1500
+      steps_stage2:
+        type: integer
+        description: stage-2 (Phi_pcl) optimizer steps
+        default: 400
+      batch_size:
+        type: integer
+        description: Siamese pairs per step (2 x batch_size images)
+        default: 8
+      max_frame_gap:
+        type: integer
+        description: 't'' within this many stored frames of t (0: anywhere in the sequence)'
+        default: 0
+      optimizer:
+        type: string
+        description: '"sgd" (the paper: SGD with momentum) or "adam"'
+        default: sgd
+      lr:
+        type: number
+        description: 'initial learning rate (the paper: 1e-2)'
+        default: 0.01
+      momentum:
+        type: number
+        description: SGD momentum (the paper's "momentum of 0.0005" reads as weight decay)
+        default: 0.9
+      weight_decay:
+        type: number
+        description: L2 weight decay
+        default: 0.0005
+      plateau_window:
+        type: integer
+        description: steps per averaged training loss for the plateau test
+        default: 100
+      plateau_patience:
+        type: integer
+        description: windows without improvement before the learning rate drops tenfold
+        default: 3
+      min_lr:
+        type: number
+        description: the learning rate never drops below this
+        default: 1.0e-05
+      grad_clip:
+        type: number
+        description: clip the gradient norm (robustness to gross SfM errors; 0 = off)
+        default: 10.0
+      w_R:
+        type: number
+        description: rotation loss L_R (or l_R)
+        default: 1.0
+      w_T:
+        type: number
+        description: translation loss L_T (or l_T)
+        default: 1.0
+      w_depth:
+        type: number
+        description: depth NLL L_D
+        default: 1.0
+      w_pcl:
+        type: number
+        description: support-point fit l_pcl (stage 2)
+        default: 1.0
+      w_delta:
+        type: number
+        description: occupancy mass l_delta (stage 2; its values are ~1/M, hence the weight)
+        default: 100.0
+      scale_momentum:
+        type: number
+        description: moving average of the per-sequence SfM scale lambda
+        default: 0.99
+      prob:
+        type: boolean
+        description: probabilistic L_R, L_T; false = NoProb (l_R, l_T)
+        default: true
+      pcl_loss:
+        type: string
+        description: '"nn" (the paper''s l_pcl + l_delta) or "chamfer" (the Chamfer ablation)'
+        default: nn
+      augment_warmup:
+        type: integer
+        description: 'steps before augmentation (augment: section) starts: the network''s depth must be
+          usable before views are warped with it'
+        default: 300
+      colour_jitter:
+        type: number
+        description: brightness/contrast jitter amplitude (0 = off)
+        default: 0.1
+      gt_points:
+        type: integer
+        description: GT cloud points per training sample in l_pcl
+        default: 2048
+      checkpoint_every:
+        type: integer
+        description: steps between checkpoints (a killed run resumes from the last)
+        default: 200
+      log_every:
+        type: integer
+        description: steps between rows of the loss CSV
+        default: 10
+  augment:
+    type: object
+    additionalProperties: false
+    description: Random viewpoint perturbation and depth-image-based rendering (paper sec. 4). (vpdr.augment.AugmentConfig)
+    default: {}
+    properties:
+      enabled:
+        type: boolean
+        description: 'False = the NoAug ablation: augment_batch returns the batch unchanged'
+        default: true
+      probability:
+        type: number
+        description: probability that a sample is replaced by its augmented view
+        default: 0.5
+      depth_source:
+        type: string
+        description: 'depth to warp with: "network" (the Phi_depth prediction, the paper''s choice) or
+          "sensor" (RGBD / SfM depth); read by the trainer, which passes that depth'
+        default: network
+      rotation_deg:
+        type: number
+        description: max rotation about the camera centre (uniform axis, angle U[0, max])
+        default: 3.0
+      orbit_deg:
+        type: number
+        description: max rotation about the scene centre (camera orbits the object; uniform axis, angle
+          U[0, max])
+        default: 10.0
+      translation:
+        type: number
+        description: camera translation, per axis U[-t, t], fraction of depth_centre
+        default: 0.05
+      forward_bias:
+        type: number
+        description: mean camera motion along its optical axis towards the object, fraction of depth_centre
+          (moving forward mostly magnifies, so few pixels are disoccluded)
+        default: 0.1
+      centre_window:
+        type: number
+        description: depth_centre = median valid depth in this central fraction of the image (height and
+          width); the whole image if that window has no valid depth
+        default: 0.5
+      splat:
+        type: string
+        description: 'footprint of a warped pixel: "bilinear" (2x2 neighbours, bilinear weights; no cracks
+          up to 2x magnification) or "nearest" (1 pixel)'
+        default: bilinear
+      colour:
+        type: string
+        description: 'colour of a warped pixel: "backward" (sample the source image bilinearly where the
+          warped depth says the pixel came from, using only source pixels of agreeing depth; sharper)
+          or "splat" (blend the colours of the z-buffer''s winning samples)'
+        default: backward
+      colour_tolerance:
+        type: number
+        description: '"backward": source pixels within this relative depth of the warped point are the
+          same surface'
+        default: 0.05
+      blend_tolerance:
+        type: number
+        description: 'relative depth band of the z-buffer: samples with z <= (1 + tol) z_min at a target
+          pixel are blended by splat weight; 0 = winner takes all (nearest depth, ties broken by the smallest
+          source pixel index)'
+        default: 0.01
+      min_weight:
+        type: number
+        description: splat weights below this are dropped (a sample ~1 pixel away neither occludes nor
+          colours the pixel)
+        default: 0.05
+      fill_cracks:
+        type: boolean
+        description: 'fill 1-pixel cracks inside surfaces: a hole pixel whose 3x3 neighbourhood has >=
+          crack_min_neighbours non-hole pixels that all agree in depth'
+        default: true
+      crack_min_neighbours:
+        type: integer
+        description: 'non-hole neighbours (of 8) needed to fill a crack (6: a pixel of a straight 1-pixel
+          crack line, whose 2 neighbours along the line are holes too)'
+        default: 6
+      crack_tolerance:
+        type: number
+        description: neighbours agree if (z_max - z_min) <= tol * z_min
+        default: 0.02
+      hole_value:
+        type: number
+        description: value written into every channel of hole pixels (they stay marked)
+        default: 0.0
+  align:
+    type: object
+    additionalProperties: false
+    description: Options of the cloud alignment; lengths are fractions of the normalized cloud radius.
+      (vpdr.baselines.align.AlignConfig)
+    default: {}
+    properties:
+      voxel:
+        type: number
+        description: voxel size of the downsampled clouds (x RMS radius)
+        default: 0.05
+      ransac_iterations:
+        type: integer
+        description: RANSAC iterations of the global registration
+        default: 100000
+      ransac_confidence:
+        type: number
+        description: RANSAC confidence
+        default: 0.999
+      icp_distance:
+        type: number
+        description: ICP correspondence distance (x RMS radius)
+        default: 0.1
+      seed:
+        type: integer
+        description: Open3D's RANSAC seed
+        default: 0
+  baselines:
+    type: object
+    additionalProperties: false
+    description: Training options of the baselines (config.yaml ``baselines:``). (vpdr.baselines.train.BaselineConfig)
+    default: {}
+    properties:
+      steps:
+        type: integer
+        description: optimizer steps of each baseline
+        default: 1500
+      batch_size:
+        type: integer
+        description: images per step
+        default: 16
+      optimizer:
+        type: string
+        description: '"sgd" (the paper) or "adam"'
+        default: sgd
+      lr:
+        type: number
+        description: 'VPNet''s initial learning rate (the paper: 1e-2)'
+        default: 0.01
+      berhu_lr:
+        type: number
+        description: 'BerHu-Net''s initial learning rate (the paper: 1e-3)'
+        default: 0.001
+      momentum:
+        type: number
+        description: SGD momentum
+        default: 0.9
+      weight_decay:
+        type: number
+        description: L2 weight decay
+        default: 0.0005
+      plateau_window:
+        type: integer
+        description: steps per averaged loss for the plateau test
+        default: 100
+      plateau_patience:
+        type: integer
+        description: windows without improvement before the learning rate drops tenfold
+        default: 3
+      min_lr:
+        type: number
+        description: lower bound of the learning rate
+        default: 1.0e-05
+      n_bins:
+        type: integer
+        description: 'VPNet: bins per Euler angle (the paper: 24)'
+        default: 24
+      w_T:
+        type: number
+        description: 'VPNet: weight of the translation regression'
+        default: 1.0
+      dropout:
+        type: number
+        description: 'BerHu-Net: dropout before the depth convs (MC-dropout confidence)'
+        default: 0.3
+      colour_jitter:
+        type: number
+        description: brightness/contrast jitter amplitude
+        default: 0.1
+      log_every:
+        type: integer
+        description: steps between loss CSV rows
+        default: 10
+  evaluate:
+    type: object
+    additionalProperties: false
+    description: Options of the evaluation (config.yaml ``evaluate:``). (vpdr.evaluate.run.EvalConfig)
+    default: {}
+    properties:
+      frames_per_sequence:
+        type: integer
+        description: 'held-out-sequence protocol: random frames per test sequence (paper: 50-60)'
+        default: 50
+      fit_fraction:
+        type: number
+        description: 'single-image protocol: share of the images that fit T_G (the held-out annotated
+          set)'
+        default: 0.5
+      ap_rotation_deg:
+        type: number
+        description: '"accurate" when e_R < this (the paper: pi / 6)'
+        default: 30.0
+      ap_centre:
+        type: number
+        description: '"accurate" when e_C < this x the median GT camera distance from the object'
+        default: 0.25
+      tau:
+        type: number
+        description: completed cloud C_tau keeps support points with delta_hat >= tau / M
+        default: 0.5
+      viou_resolution:
+        type: integer
+        description: 'VIoU grid (the paper: 30^3)'
+        default: 30
+      mc_passes:
+        type: integer
+        description: 'BerHu-Net: MC-dropout passes for the depth variance (the paper: 70)'
+        default: 70
+      max_points:
+        type: integer
+        description: clouds are subsampled to this many points before the metrics
+        default: 10000

@@ -1,0 +1,153 @@
+"""Training of the baselines: VPNet on absolute poses, BerHu-Net on depth."""
+
+from __future__ import annotations
+
+import logging
+import time
+import types
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from vpdr.baselines.berhu import berhu_loss
+from vpdr.baselines.vpnet import VPNet, vpnet_loss
+from vpdr.data.pairs import frame_to_input
+from vpdr.io import open_store
+from vpdr.io import sequence as seqio
+from vpdr.log import progress
+from vpdr.models import ModelConfig, VpDRNet
+from vpdr.train.checkpoint import save_checkpoint
+from vpdr.train.loop import LossLog, colour_jitter, make_optimizer, make_scheduler, step_generator
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class BaselineConfig:
+    """Training options of the baselines (config.yaml ``baselines:``)."""
+
+    steps: int = 1500  # optimizer steps of each baseline
+    batch_size: int = 16  # images per step
+    optimizer: str = "sgd"  # "sgd" (the paper) or "adam"
+    lr: float = 0.01  # VPNet's initial learning rate (the paper: 1e-2)
+    berhu_lr: float = 0.001  # BerHu-Net's initial learning rate (the paper: 1e-3)
+    momentum: float = 0.9  # SGD momentum
+    weight_decay: float = 0.0005  # L2 weight decay
+    plateau_window: int = 100  # steps per averaged loss for the plateau test
+    plateau_patience: int = 3  # windows without improvement before the learning rate drops tenfold
+    min_lr: float = 1.0e-5  # lower bound of the learning rate
+    n_bins: int = 24  # VPNet: bins per Euler angle (the paper: 24)
+    w_T: float = 1.0  # VPNet: weight of the translation regression
+    dropout: float = 0.3  # BerHu-Net: dropout before the depth convs (MC-dropout confidence)
+    colour_jitter: float = 0.1  # brightness/contrast jitter amplitude
+    log_every: int = 10  # steps between loss CSV rows
+
+
+def supervised_poses(store, ground_truth) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth absolute poses (canonical frame, metres) of a store's frames."""
+    s = open_store(store)
+    gt = seqio.read_cameras(Path(ground_truth) / seqio.CAMERAS)
+    ids = s.poses()["frame_ids"]
+    return gt["R"][ids], gt["T"][ids]
+
+
+def aligned_poses(store, sim3: dict) -> tuple[np.ndarray, np.ndarray]:
+    """A store's poses moved into the reference frame by its alignment ``x_ref = s R x + t``."""
+    P = open_store(store).poses()
+    R = P["R"] @ sim3["R"].T
+    return R, sim3["s"] * P["T"] - (R @ np.asarray(sim3["t"])[:, None])[..., 0]
+
+
+class FrameBatches(torch.utils.data.Dataset):
+    """Map-style: item ``step`` is a batch of single frames with absolute poses (seeded by step)."""
+
+    def __init__(self, stores, poses, height, width, batch_size, seed, n_steps):
+        self.stores = [str(s) for s in stores]
+        self.poses = poses
+        self.h, self.w, self.bs, self.seed, self.n = height, width, batch_size, seed, n_steps
+        self.lengths = [len(open_store(s)) for s in self.stores]
+        self._open: dict = {}
+
+    def __len__(self):
+        return self.n
+
+    def __getitem__(self, step):
+        rng = np.random.default_rng([self.seed, int(step)])
+        items = []
+        for _ in range(self.bs):
+            i = int(rng.integers(len(self.stores)))
+            f = int(rng.integers(self.lengths[i]))
+            st = self._open.setdefault(i, open_store(self.stores[i]))
+            fr = st.frame(f)
+            x = frame_to_input(fr["image"], fr["K"], self.h, self.w, fr["D"], fr["D_conf"])
+            if self.poses is not None:
+                x["R"] = torch.from_numpy(self.poses[i][0][f]).float()
+                x["T"] = torch.from_numpy(self.poses[i][1][f]).float()
+            items.append(x)
+        return {k: torch.stack([it[k] for it in items]) for k in items[0]}
+
+
+def _train(model, params, data, loss_fn, cfg: BaselineConfig, lr, seed, out_path, log_csv, extra, desc):
+    # optimizer/scheduler settings under TrainConfig's names
+    opt_cfg = types.SimpleNamespace(optimizer=cfg.optimizer, lr=lr, momentum=cfg.momentum,
+                                    weight_decay=cfg.weight_decay, plateau_patience=cfg.plateau_patience,
+                                    min_lr=cfg.min_lr)
+    opt, losses = make_optimizer(params, opt_cfg), LossLog(log_csv)
+    sched = make_scheduler(opt, opt_cfg)
+    window, t0 = [], time.perf_counter()
+    model.train()
+    loader = torch.utils.data.DataLoader(data, batch_size=None, sampler=range(cfg.steps))
+    for step, batch in zip(progress(range(cfg.steps), desc=desc), loader, strict=False):
+        batch["image"] = colour_jitter(batch["image"], cfg.colour_jitter, step_generator(seed, step, 2))
+        terms = loss_fn(batch)
+        loss = sum(terms.values())
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"{desc}: non-finite loss at step {step}; lower the learning rate")
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        window.append(float(loss))
+        if len(window) == cfg.plateau_window:
+            sched.step(float(np.mean(window)))
+            window = []
+        if step % cfg.log_every == 0:
+            losses.write({"step": step, "lr": opt.param_groups[0]["lr"], "loss": float(loss),
+                          **{k: float(v) for k, v in terms.items()}, "seconds": time.perf_counter() - t0})
+    save_checkpoint(out_path, model, model.config, cfg.steps, extra)
+    log.info("%s: %d steps in %.0f s", desc, cfg.steps, time.perf_counter() - t0)
+    return Path(out_path)
+
+
+def train_vpnet(stores, poses, out_path, model_cfg: ModelConfig, cfg: BaselineConfig, seed: int = 0,
+                log_csv=None) -> Path:
+    """VPNet on absolute poses (aligned or ground truth), one (R, T) array pair per store."""
+    torch.manual_seed(seed)
+    net = VPNet(model_cfg, n_bins=cfg.n_bins)
+    data = FrameBatches(stores, poses, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps)
+    return _train(net, net.parameters(), data,
+                  lambda b: vpnet_loss(net(b["image"]), b["R"], b["T"], weight_T=cfg.w_T), cfg, cfg.lr, seed,
+                  out_path, log_csv, {"n_bins": cfg.n_bins, "stage": "vpnet"}, "VPNet")
+
+
+def train_berhu(stores, out_path, model_cfg: ModelConfig, cfg: BaselineConfig, seed: int = 0,
+                log_csv=None) -> Path:
+    """BerHu-Net: Phi_depth alone (the VpDR-Net trunk and depth head) with the BerHu loss and dropout.
+
+    Only metric (RGBD) stores make sense: without the viewpoint branch there is no estimate of the
+    SfM scale, which is why the paper evaluates depth on LDOS only.
+    """
+    torch.manual_seed(seed)
+    import dataclasses
+
+    net = VpDRNet(dataclasses.replace(model_cfg, depth_dropout=cfg.dropout, pcl_branch=False))
+    params = [p for n, p in net.named_parameters() if not n.startswith("vp.")]
+
+    def loss_fn(b):
+        d = net(b["image"])["depth"]
+        return {"loss_berhu": berhu_loss(d, b["depth"], b["conf"] > 0)}
+
+    data = FrameBatches(stores, None, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps)
+    return _train(net, params, data, loss_fn, cfg, cfg.berhu_lr, seed, out_path, log_csv, {"stage": "berhu"},
+                  "BerHu-Net")

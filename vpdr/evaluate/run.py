@@ -1,0 +1,249 @@
+"""Evaluate every method of one category on its test sets (section 5): the rows of the paper's
+tables 1-3 and A and the depth curves of figure 4, as one JSON per category."""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from vpdr.baselines.berhu import mc_dropout_depth
+from vpdr.baselines.retrieval import ExemplarIndex
+from vpdr.baselines.vpnet import VPNet
+from vpdr.evaluate.predictions import network_inputs, vpdr_outputs, vpnet_outputs
+from vpdr.evaluate.testsets import TestSet, load_heldout_sequences, load_single_image
+from vpdr.geometry import camera_centre, transform_points
+from vpdr.io import open_store
+from vpdr.metrics import (
+    absolute_pose_errors,
+    average_precision,
+    cumulative_rms,
+    d_pcl,
+    fit_global_similarity,
+    relative_pose_errors,
+    viou,
+    zeta_scale,
+)
+from vpdr.models import ModelConfig, VpDRNet
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class EvalConfig:
+    """Options of the evaluation (config.yaml ``evaluate:``)."""
+
+    frames_per_sequence: int = 50  # held-out-sequence protocol: random frames per test sequence (paper: 50-60)
+    fit_fraction: float = 0.5  # single-image protocol: share of the images that fit T_G (the held-out annotated set)
+    ap_rotation_deg: float = 30.0  # "accurate" when e_R < this (the paper: pi / 6)
+    ap_centre: float = 0.25  # "accurate" when e_C < this x the median GT camera distance from the object
+    tau: float = 0.5  # completed cloud C_tau keeps support points with delta_hat >= tau / M
+    viou_resolution: int = 30  # VIoU grid (the paper: 30^3)
+    mc_passes: int = 70  # BerHu-Net: MC-dropout passes for the depth variance (the paper: 70)
+    max_points: int = 10000  # clouds are subsampled to this many points before the metrics
+
+
+def _relative_pairs(group: np.ndarray) -> np.ndarray:
+    """All pairs i < j (indices into the test images) within the same group."""
+    pairs = []
+    for g in np.unique(group):
+        idx = np.flatnonzero(group == g)
+        i, j = np.triu_indices(len(idx), k=1)
+        pairs.append(np.stack([idx[i], idx[j]], 1))
+    return np.concatenate(pairs) if pairs else np.zeros((0, 2), int)
+
+
+def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfig) -> dict:
+    """Table 1's columns for one method on one test set."""
+    tg = fit_global_similarity(ts.R[ts.fit], ts.T[ts.fit], R[ts.fit], T[ts.fit], with_scale=not metric)
+    t = ts.test
+    e_R, e_C = absolute_pose_errors(ts.R[t], ts.T[t], R[t], T[t], tg)
+    pairs = _relative_pairs(ts.group[t])
+    e_Rr, e_Tr = relative_pose_errors(ts.R[t], ts.T[t], R[t], T[t], pairs=pairs)
+    dist = np.median(np.linalg.norm(camera_centre(ts.R[t], ts.T[t]), axis=1))
+    return {
+        "e_R": float(np.median(e_R)), "e_C": float(np.median(e_C)),
+        "e_R_rel": float(np.median(e_Rr)), "e_T_rel": float(np.median(e_Tr)),
+        "AP_eR": average_precision(conf_R[t], e_R < cfg.ap_rotation_deg),
+        "AP_eC": average_precision(conf_C[t], e_C < cfg.ap_centre * dist),
+        "n_images": int(t.sum()), "s_G": float(tg.s_G),
+    }
+
+
+def _subsample(P: np.ndarray, n: int, rng) -> np.ndarray:
+    return P if len(P) <= n else P[rng.choice(len(P), n, replace=False)]
+
+
+def cloud_metrics(gt_cam: list[np.ndarray], pred_cam: list[np.ndarray], metric: bool, cfg: EvalConfig,
+                  rng) -> dict:
+    """mVIoU and mD_pcl over test images; clouds in each test camera's frame (supp. B.4).
+
+    SfM-trained predictions are rescaled by zeta (centroid alignment); metric ones are not.
+    """
+    vs, ds = [], []
+    for C, Ch in zip(gt_cam, pred_cam, strict=True):
+        C, Ch = _subsample(C, cfg.max_points, rng), _subsample(Ch, cfg.max_points, rng)
+        if len(Ch) == 0:
+            vs.append(0.0)
+            ds.append(float("nan"))
+            continue
+        if not metric:
+            Ch = zeta_scale(C, Ch) * Ch
+        vs.append(viou(C, Ch, cfg.viou_resolution))
+        ds.append(d_pcl(C, Ch))
+    return {"mVIoU": float(np.mean(vs)), "mD_pcl": float(np.nanmean(ds)), "n_images": len(vs)}
+
+
+def _to_camera(P_global: np.ndarray, R: np.ndarray, T: np.ndarray) -> np.ndarray:
+    return transform_points(R, T, P_global[None])[0]
+
+
+def _load_vpdr(path) -> VpDRNet:
+    from vpdr.train import load_model
+
+    return load_model(path)[0]
+
+
+def _load_vpnet(path) -> VPNet:
+    from vpdr.train import load_checkpoint
+
+    ck = load_checkpoint(path)
+    net = VPNet(ModelConfig.from_dict(ck["model_config"]), n_bins=int(ck.get("n_bins", 24)))
+    net.load_state_dict(ck["model"])
+    return net.eval()
+
+
+def _exemplars(stores, clouds, per_store: int, rng):
+    """Training frames with their sequence's fused cloud in the frame's camera (sequence units)."""
+    from vpdr.reconstruct.fuse import read_ply
+
+    images, cams = [], []
+    for s, c in zip(stores, clouds, strict=True):
+        st = open_store(s)
+        cloud = read_ply(c)
+        for f in np.sort(rng.choice(len(st), min(per_store, len(st)), replace=False)):
+            fr = st.frame(int(f))
+            images.append(fr["image"])
+            cams.append(transform_points(fr["R"], fr["T"], _subsample(cloud, 5000, rng)[None])[0])
+    return images, cams
+
+
+def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, checkpoints: dict,
+                      testset_dir=None, heldout_sequences=(), heldout_ground_truth=(),
+                      train_stores=(), train_clouds=()) -> dict:
+    """All rows of one category.
+
+    Args:
+        checkpoints: method name -> checkpoint path. VpDR-Net variants are ``vpdr`` (stage 2),
+            ``noprob``, ``nodepth``, ``noaug`` (stage 1), ``chamfer`` (stage 2); baselines
+            ``vpnet_aligned``, ``vpnet_supervised``, ``berhu``. Missing ones are skipped.
+        testset_dir: the single-image test set (synthetic data), or None.
+        heldout_sequences, heldout_ground_truth: folders of the held-out sequences and their GT.
+        train_stores, train_clouds: training stores and fused clouds (exemplars for retrieval).
+    """
+    rng = np.random.default_rng(seed)
+    metric = modality == "rgbd"
+    testsets = []
+    if testset_dir is not None:
+        testsets.append(load_single_image(testset_dir, cfg.fit_fraction))
+    if len(heldout_sequences):
+        testsets.append(load_heldout_sequences(heldout_sequences, heldout_ground_truth, cfg.frames_per_sequence,
+                                               seed))
+    out = {"category": category, "modality": modality, "posest": [], "ablation": [], "completion": [],
+           "depth": []}
+    vp_models = {k: _load_vpdr(v) for k, v in checkpoints.items()
+                 if k in ("vpdr", "noprob", "nodepth", "noaug", "chamfer")}
+    untrained_cfg = (vp_models.get("vpdr") or next(iter(vp_models.values()))).config if vp_models else ModelConfig()
+    torch.manual_seed(seed)
+    vp_models["untrained"] = VpDRNet(untrained_cfg).eval()
+    for ts in testsets:
+        preds = {k: vpdr_outputs(m, ts.images, ts.K, seed=seed, with_clouds=k in ("vpdr", "chamfer"))
+                 for k, m in vp_models.items()}
+        rand = rng.uniform(size=len(ts))
+        rows = []
+        for k, p in preds.items():
+            confR, confC = (-p["sigma_R"], -p["sigma_T"]) if k != "noprob" else (rand, rand)
+            rows.append((k, pose_metrics(ts, p["R"], p["T"], confR, confC, metric, cfg)))
+        for k in ("vpnet_aligned", "vpnet_supervised"):
+            if k in checkpoints:
+                p = vpnet_outputs(_load_vpnet(checkpoints[k]), ts.images, ts.K)
+                rows.append((k, pose_metrics(ts, p["R"], p["T"], p["confidence"], p["confidence"], metric, cfg)))
+        names = {"vpdr": ("unsupervised", "VpDR-Net"), "untrained": ("none", "VpDR-Net untrained"),
+                 "vpnet_aligned": ("unsupervised", "VPNet + aligned"),
+                 "vpnet_supervised": ("fully supervised", "VPNet")}
+        abl = {"vpdr": "VpDR-Net", "noprob": "VpDR-Net-NoProb", "nodepth": "VpDR-Net-NoDepth",
+               "noaug": "VpDR-Net-NoAug"}
+        for k, m in rows:
+            base = {"class": category, "test_set": ts.name}
+            if k in names:
+                out["posest"].append({**base, "supervision": names[k][0], "method": names[k][1], **m})
+            if k in abl:
+                out["ablation"].append({**base, "method": abl[k], **m})
+        if ts.name == "heldout-sequences":
+            out["completion"] += _completion_rows(category, ts, preds, metric, cfg, rng, train_stores,
+                                                  train_clouds)
+            if metric and "vpdr" in preds:
+                out["depth"] += _depth_rows(category, ts, preds["vpdr"], checkpoints.get("berhu"), cfg, rng)
+    return out
+
+
+def _completion_rows(category, ts: TestSet, preds, metric, cfg, rng, train_stores, train_clouds) -> list:
+    gt_cam = [_to_camera(ts.clouds[ts.instance[i]], ts.R[i], ts.T[i]) for i in range(len(ts))]
+    methods: dict[str, list] = {}
+    if len(train_stores):
+        images, cams = _exemplars(train_stores, train_clouds, 20, rng)
+        if len(images) >= 2:
+            idx = ExemplarIndex(images).query(list(ts.images))
+            methods["Aubry et al. (retrieval)"] = [cams[j] for j in idx]
+    for key, label in (("vpdr", "VpDR-Net"), ("chamfer", "VpDR-Net-Chamfer")):
+        p = preds.get(key)
+        if p is None or "S" not in p:
+            continue
+        M = p["S"].shape[1]
+        support = [_to_camera(p["S"][i], p["R"][i], p["T"][i]) for i in range(len(ts))]
+        if key == "chamfer":  # no occupancy masses: the raw support points
+            methods[label] = support
+            continue
+        keep = [p["delta"][i] >= cfg.tau / M for i in range(len(ts))]
+        partial = [_to_camera(p["P_global"][i], p["R"][i], p["T"][i]) for i in range(len(ts))]
+        completed = [s[k] for s, k in zip(support, keep, strict=True)]
+        methods["VpDR-Net-P_f"] = partial
+        methods["VpDR-Net-S"] = support
+        methods["VpDR-Net"] = completed
+        methods["VpDR-Net-Fuse"] = [np.concatenate([c, q]) for c, q in zip(completed, partial, strict=True)]
+    return [{"class": category, "test_set": ts.name, "method": name,
+             **cloud_metrics(gt_cam, clouds, metric, cfg, rng)} for name, clouds in methods.items()]
+
+
+def _depth_rows(category, ts: TestSet, p, berhu_ckpt, cfg, rng) -> list:
+    """Cumulative RMS curves (figure 4): VpDR-Net, -Rand, BerHu-Net, -Rand; object pixels."""
+    import cv2
+
+    h, w = p["depth"].shape[1:]
+    gt = np.stack([cv2.resize(d, (w, h), interpolation=cv2.INTER_NEAREST) for d in ts.depth])
+    mask = np.stack([cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+                     for m in ts.masks]) & (gt > 0)
+    curves = {"VpDR-Net": (p["depth"], -p["sigma_depth"])}
+    curves["VpDR-Net-Rand"] = (p["depth"], rng.uniform(size=gt.shape))
+    if berhu_ckpt is not None:
+        model = _load_vpdr(berhu_ckpt)
+        x, _ = network_inputs(ts.images, ts.K, model.config.height, model.config.width)
+        d, conf = mc_dropout_depth(model, x, passes=cfg.mc_passes)
+        curves["BerHu-Net"] = (d.numpy(), conf.numpy())
+        curves["BerHu-Net-Rand"] = (d.numpy(), rng.uniform(size=gt.shape))
+    rows = []
+    for name, (d, conf) in curves.items():
+        err = (d - gt)[mask]
+        for ranking, key, desc in (("gt_depth", gt[mask], False), ("confidence", conf[mask], True)):
+            frac, rms = cumulative_rms(err, key, descending=desc, n_points=50)
+            rows += [{"class": category, "method": name, "ranking": ranking, "fraction": float(f),
+                      "rms": float(r)} for f, r in zip(frac, rms, strict=True)]
+    return rows
+
+
+def write_json(path, result: dict) -> None:
+    Path(path).write_text(json.dumps(result, indent=1) + "\n")

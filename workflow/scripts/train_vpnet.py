@@ -1,0 +1,26 @@
+"""Wire: VPNet baseline on aligned sequences or on ground-truth poses (vpdr.baselines.train)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from vpdr.baselines.train import BaselineConfig, aligned_poses, supervised_poses, train_vpnet
+from vpdr.config import from_dict
+from vpdr.data import list_usable_stores
+from vpdr.log import setup_logging
+from vpdr.models import ModelConfig
+
+sm = snakemake  # noqa: F821 (injected by Snakemake)
+setup_logging(sm.log[0])
+stores = [str(s) for s in list_usable_stores(sm.input.stores, sm.input.get("quality"))]
+if sm.wildcards.supervision == "aligned":
+    sims = json.loads(Path(sm.input.alignment).read_text())
+    poses = [aligned_poses(s, {k: np.asarray(v) for k, v in sims[s].items()}) for s in stores]
+else:
+    gt = dict(zip(map(str, sm.input.stores), sm.input.ground_truth, strict=True))
+    poses = [supervised_poses(s, gt[s]) for s in stores]
+out = Path(sm.output[0])
+train_vpnet(stores, poses, out, from_dict(ModelConfig, sm.params.model, "model"),
+            from_dict(BaselineConfig, sm.params.baselines, "baselines"), seed=sm.params.seed,
+            log_csv=out.with_name("losses.csv"))

@@ -14,10 +14,33 @@ categories:
     n_train_sequences: 3
     n_heldout_sequences: 1
     n_test_images: 16
+    synth:
+      max_step_deg: 0   # SfM copes with 12-15 degree steps: keep n_frames
   chair:              # LDOS stand-in: RGBD scans -> RGBD tracking
     modality: rgbd
     n_train_sequences: 3
     n_heldout_sequences: 1
-    n_test_images: 16
+    n_test_images: 16   # (synth.max_step_deg keeps RGBD steps <= 5 degrees: more frames)
 
-synth: {}
+training_stores: recon   # train on reconstructions ('oracle': the generator's ground truth)
+ablations: [noprob, nodepth, noaug, chamfer]
+
+synth:
+  n_frames: [24, 30]
+  test_instances: 4
+
+frames:
+  max_frames: 30
+
+train:
+  steps: 150
+  steps_stage2: 60
+  augment_warmup: 75
+  checkpoint_every: 50
+
+baselines:
+  steps: 100
+
+evaluate:
+  frames_per_sequence: 20
+  mc_passes: 10

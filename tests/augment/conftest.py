@@ -68,6 +68,16 @@ class TexturedScene:
         return self.rc.compute_distance(q).numpy()
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Run these tests on one torch thread: on the shared 2-core machine, OpenMP threads that spin
+    while other jobs hold the cores made the warp 30x slower (0.2 s -> 6 s for 6 x 120 x 160)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 @pytest.fixture(scope="session")
 def scene() -> TexturedScene:
     return TexturedScene()
@@ -89,7 +99,7 @@ def small_K():
 
 @pytest.fixture(scope="session")
 def car_sequence(tmp_path_factory):
-    """Factory: a 3-frame synthetic car walk-around (240x320, ~5 degrees between frames) written by
+    """Factory: a 3-frame synthetic car walk-around (~5 degrees between frames) written by
     vpdr.synth and read back through vpdr.io.sequence: dict of image (N, 3, H, W) float in [0, 1],
     depth (N, H, W) clean GT z-depth, mask (N, H, W) object pixels, K, R, T (N, ...) float64."""
     from vpdr.io import sequence as seqio
@@ -97,12 +107,13 @@ def car_sequence(tmp_path_factory):
 
     cache = {}
 
-    def make(texture_scales=(2.0, 5.0, 12.0)):
-        if texture_scales in cache:
-            return cache[texture_scales]
+    def make(texture_scales=(2.0, 5.0, 12.0), size=(240, 320)):
+        key = (tuple(texture_scales), tuple(size))
+        if key in cache:
+            return cache[key]
         root = tmp_path_factory.mktemp("car")
-        cfg = SynthConfig(height=240, width=320, n_frames=(3, 3), arc_deg=(10.0, 10.0), rgb_noise_std=0.0,
-                          gt_points=100, n_clutter=2, texture_scales=texture_scales)
+        cfg = SynthConfig(height=size[0], width=size[1], n_frames=(3, 3), arc_deg=(10.0, 10.0),
+                          rgb_noise_std=0.0, gt_points=100, n_clutter=2, texture_scales=tuple(texture_scales))
         generate_sequence("car", 0, root / "seq", root / "gt", cfg, seed=0)
         cams = seqio.read_cameras(root / "gt" / seqio.CAMERAS)
         frames = seqio.read_gt_frames(root / "gt" / seqio.FRAMES)
@@ -110,7 +121,7 @@ def car_sequence(tmp_path_factory):
         out = {"image": torch.from_numpy(rgb).permute(0, 3, 1, 2).float() / 255.0,
                "depth": torch.from_numpy(frames["depth"]), "mask": torch.from_numpy(frames["mask"]),
                **{k: torch.from_numpy(cams[k]) for k in ("K", "R", "T")}}
-        cache[texture_scales] = out
+        cache[key] = out
         return out
 
     return make

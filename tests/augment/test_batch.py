@@ -8,7 +8,7 @@ import pytest
 import torch
 from conftest import orbit_camera
 
-from vpdr.augment import AugmentConfig, augment_batch
+from vpdr.augment import AugmentConfig, align_depth_scale, augment_batch
 from vpdr.geometry import compose_poses, depth_to_points, invert_pose, transform_points
 
 
@@ -19,7 +19,8 @@ def toy_batch(lead=(3, 2), H=24, W=32, seed=0):
     v, u = torch.meshgrid(torch.arange(H, dtype=torch.float32), torch.arange(W, dtype=torch.float32),
                           indexing="ij")
     depth = (2.0 + 0.01 * u + 0.02 * v).expand(*lead, H, W).clone()  # a slanted plane
-    R = torch.linalg.matrix_exp(torch.tensor([[0, -0.3, 0.1], [0.3, 0, -0.2], [-0.1, 0.2, 0]])).expand(*lead, 3, 3)
+    w = torch.tensor([[0, -0.3, 0.1], [0.3, 0, -0.2], [-0.1, 0.2, 0]])
+    R = torch.linalg.matrix_exp(w).expand(*lead, 3, 3)
     return {"image": torch.rand(*lead, 3, H, W, generator=g), "depth": depth, "K": K,
             "R": R.clone(), "T": torch.randn(*lead, 3, generator=g), "conf": torch.full((*lead, H, W), 0.7),
             "seq": torch.arange(lead[0])}
@@ -53,7 +54,8 @@ def test_samples_left_alone_are_unchanged_and_draws_are_seeded():
     assert all(torch.equal(out[k], again[k]) for k in out)
 
 
-@pytest.mark.parametrize("cfg", [AugmentConfig(enabled=False, probability=1.0), AugmentConfig(probability=0.0)])
+@pytest.mark.parametrize("cfg", [AugmentConfig(enabled=False, probability=1.0),
+                                 AugmentConfig(probability=0.0)])
 def test_switched_off(cfg):
     batch = toy_batch()
     out = augment_batch(batch, cfg, torch.Generator().manual_seed(0))
@@ -73,6 +75,21 @@ def test_the_caller_chooses_the_warping_depth():
     assert float(with_net["hole"].float().mean()) < 0.3
     with pytest.raises(ValueError, match="depth"):
         augment_batch(batch, cfg, depth=net_depth[:, :5])
+
+
+def test_align_depth_scale_recovers_a_per_sample_scale_despite_holes_and_outliers():
+    g = torch.Generator().manual_seed(3)
+    ref = 1.0 + torch.rand(2, 3, 10, 12, generator=g)
+    scale = torch.tensor([[0.5, 2.0, 7.0], [1.0, 0.1, 3.0]])
+    pred = ref / scale[..., None, None]
+    ref = ref.clone()
+    ref[..., :3, :] = 0.0  # sensor holes
+    ref[..., 5, :4] *= 10.0  # outliers
+    ref[1, 2] = 0.0  # a sample without any reference: scale 1
+    out = align_depth_scale(pred, ref)
+    assert torch.allclose(out[0], pred[0] * scale[0, :, None, None], rtol=1e-6)
+    assert torch.allclose(out[1, :2], pred[1, :2] * scale[1, :2, None, None], rtol=1e-6)
+    assert torch.equal(out[1, 2], pred[1, 2])
 
 
 def test_missing_keys_raise():
@@ -117,9 +134,8 @@ def test_new_pose_reprojects_the_new_depth_onto_the_scene_and_renders_like_it(sc
         mse = ((out["image"][b] - truth["image"]) ** 2).mean(0)[m].mean()
         psnr.append(float(-10 * torch.log10(mse)))
     good = np.concatenate(good)
-    print("MEASURED", np.median(good), np.mean(good < 1e-3), min(wrong), psnr)
-    # measured: median 1.7e-5, 98.6% below 1e-3 (the rest: 1-pixel silhouettes and creases)
+    # measured: median 1.7e-5, 98.1% below 1e-3 (the rest: 1-pixel silhouettes and creases)
     assert np.median(good) < 1e-4
     assert np.mean(good < 1e-3) > 0.97
-    assert min(wrong) > 1e-2  # measured >= 0.03
-    assert min(psnr) > 25.0, psnr  # measured 29.8-33.7 dB on non-hole object pixels
+    assert min(wrong) > 1e-2  # measured >= 0.05
+    assert min(psnr) > 25.0, psnr  # measured 29.9-32.2 dB on non-hole object pixels

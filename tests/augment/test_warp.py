@@ -27,9 +27,13 @@ def identity(B, dtype=torch.float32):
 def smooth_texture(H, W, B=1):
     v, u = torch.meshgrid(torch.arange(H, dtype=torch.float64), torch.arange(W, dtype=torch.float64),
                           indexing="ij")
-    img = torch.stack([0.5 + 0.3 * torch.sin(0.3 * u) * torch.cos(0.2 * v), 0.5 + 0.2 * torch.cos(0.25 * u + 0.1 * v),
-                       0.4 + 0.3 * torch.sin(0.15 * v)])
-    return img.float().expand(B, 3, H, W).clone()
+    return texture(u, v).float().expand(B, 3, H, W).clone()
+
+
+def texture(u, v):
+    """(3, ...) smooth colours at (possibly fractional) pixel coordinates."""
+    return torch.stack([0.5 + 0.3 * torch.sin(0.3 * u) * torch.cos(0.2 * v),
+                        0.5 + 0.2 * torch.cos(0.25 * u + 0.1 * v), 0.4 + 0.3 * torch.sin(0.15 * v)])
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -120,7 +124,7 @@ def test_ties_break_to_the_smallest_source_index_like_a_reference_loop():
 
 
 @pytest.mark.parametrize("min_nb, remaining", [(6, 0.18), (4, 0.0)])
-def test_cracks_from_magnification_are_filled_with_the_right_colour_and_the_rest_stay_holes(min_nb, remaining):
+def test_magnification_cracks_are_filled_with_the_right_colour_and_the_rest_stay_holes(min_nb, remaining):
     # nearest splatting of a plane magnified 1.25x leaves crack lines (1 row and 1 column in 5)
     H, W = 40, 48
     depth = torch.full((1, H, W), 2.0)
@@ -140,8 +144,7 @@ def test_cracks_from_magnification_are_filled_with_the_right_colour_and_the_rest
     v, u = torch.meshgrid(torch.arange(H, dtype=torch.float64), torch.arange(W, dtype=torch.float64),
                           indexing="ij")
     us, vs = (u - (W - 1) / 2) / 1.25 + (W - 1) / 2, (v - (H - 1) / 2) / 1.25 + (H - 1) / 2
-    truth = torch.stack([0.5 + 0.3 * torch.sin(0.3 * us) * torch.cos(0.2 * vs),
-                         0.5 + 0.2 * torch.cos(0.25 * us + 0.1 * vs), 0.4 + 0.3 * torch.sin(0.15 * vs)]).float()
+    truth = texture(us, vs).float()
     c = filled["crack"][0]
     psnr = -10 * torch.log10(((filled["image"][0] - truth) ** 2).mean(0)[c].mean())
     assert psnr > 45  # measured 58.9 dB (6) and 57.2 dB (4): the colour is sampled where the source saw it

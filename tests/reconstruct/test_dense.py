@@ -22,6 +22,7 @@ from vpdr.reconstruct.dense import (
     patch_match_available,
     patch_match_depth,
     read_colmap_array,
+    select_neighbours,
 )
 from vpdr.reconstruct.sfm import SfMConfig, run_sfm
 
@@ -130,6 +131,30 @@ def test_vertical_and_reversed_baselines():
     R_f, T_f = look_at(np.array([2.5, 0.0, 0.2]), np.zeros(3))
     R_rel, T_rel = relative_pose(R[0], T[0], R_f, T_f)
     assert pair_depth(grey[0], grey[0], K, R_rel, T_rel, X, DenseConfig()) is None
+
+
+def test_neighbours_by_viewpoint_not_index():
+    """A ring of 72 frames 5 deg apart, stored shuffled: the neighbours are the frames 10 deg away
+    (the target angle), then 5 or 15 deg; across the end of the circle too."""
+    n = 72
+    ang = np.radians(5.0 * np.arange(n))
+    C = np.stack([3 * np.cos(ang), 3 * np.sin(ang), np.zeros(n)], -1)
+    perm = np.random.default_rng(0).permutation(n)
+    inv = np.argsort(perm)
+    Cs = C[perm]  # stored order: frame k is ring position perm[k]
+    reg = np.ones(n, bool)
+    cfg = DenseConfig(n_neighbours=4, target_angle_deg=10.0)
+    got = select_neighbours(int(inv[0]), reg, Cs, np.zeros(3), cfg)
+    assert set(perm[got[:2]].tolist()) == {2, 70}  # exactly 10 deg first, across the loop too
+    assert set(perm[got[2:]].tolist()) <= {1, 3, 69, 71}  # then 5 or 15 deg (equally far from 10)
+    reg[inv[2]] = False
+    got = select_neighbours(int(inv[0]), reg, Cs, np.zeros(3), cfg)
+    assert 2 not in perm[got].tolist() and 70 in perm[got].tolist()
+    # only angles within [min, max]: ring steps 10, 11, 12 on both sides qualify, 10 first
+    wide = DenseConfig(min_angle_deg=48, max_angle_deg=62)
+    got = select_neighbours(int(inv[0]), reg, Cs, np.zeros(3), wide)
+    steps = [min(perm[j], n - perm[j]) for j in got]
+    assert len(got) == 4 and steps[:2] == [10, 10] and steps[2:] == [11, 11]
 
 
 def test_fuse_depths_agreement_and_confidence():

@@ -10,7 +10,8 @@ from vpdr.augment.warp import warp
 from vpdr.geometry import compose_poses
 
 
-def augment_batch(batch: dict[str, torch.Tensor], cfg: AugmentConfig, generator: torch.Generator | None = None,
+def augment_batch(batch: dict[str, torch.Tensor], cfg: AugmentConfig,
+                  generator: torch.Generator | None = None,
                   depth: torch.Tensor | None = None, valid: torch.Tensor | None = None,
                   carry: tuple[str, ...] = ("conf",)) -> dict[str, torch.Tensor]:
     """Replace each sample, with probability ``cfg.probability``, by a new view (paper sec. 4).
@@ -120,3 +121,33 @@ def augment_batch(batch: dict[str, torch.Tensor], cfg: AugmentConfig, generator:
         m[idx] = w["image"][:, C + j].to(m.dtype)
         out[k] = m.reshape(*lead, H, W)
     return out
+
+
+def align_depth_scale(depth: torch.Tensor, reference: torch.Tensor, valid: torch.Tensor | None = None,
+                      ) -> torch.Tensor:
+    """Rescale a depth map per sample to the unit of a reference (e.g. the network's Phi_depth
+    prediction, in network units, to the sample's SfM / sensor depth, the unit of its pose ``T``).
+
+    The scale is the median of ``reference / depth`` over pixels where both are valid (robust to
+    the reference's noise and holes); samples without such pixels keep scale 1.
+
+    Args:
+        depth: (..., H, W) depth to rescale (> 0 where valid).
+        reference: (..., H, W) depth in the target unit; 0 or non-finite = missing.
+        valid: optional (..., H, W) bool: pixels to use.
+
+    Returns:
+        (..., H, W) ``depth`` times its per-sample scale.
+    """
+    if depth.shape != reference.shape:
+        raise ValueError(f"depth, reference: expected equal shapes, got {tuple(depth.shape)}, "
+                         f"{tuple(reference.shape)}")
+    lead, (H, W) = depth.shape[:-2], depth.shape[-2:]
+    d, r = depth.reshape(-1, H * W), reference.reshape(-1, H * W)
+    ok = torch.isfinite(d) & torch.isfinite(r) & (d > 0) & (r > 0)
+    if valid is not None:
+        ok &= valid.reshape(-1, H * W).bool()
+    ratio = torch.where(ok, r / torch.where(ok, d, torch.ones_like(d)), torch.full_like(d, torch.nan))
+    scale = torch.nan_to_num(ratio.nanmedian(dim=1).values, nan=1.0)
+    return (d * scale[:, None]).reshape(*lead, H, W)
+

@@ -8,6 +8,7 @@ up-to-scale (SfM) sequences.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 SPLATS = ("bilinear", "nearest")
 COLOURS = ("backward", "splat")
@@ -25,8 +26,9 @@ class AugmentConfig:
     # --- when ---------------------------------------------------------------------------------
     enabled: bool = True  # False = the NoAug ablation: augment_batch returns the batch unchanged
     probability: float = 0.5  # probability that a sample is replaced by its augmented view
-    depth_source: str = "network"  # depth to warp with: "network" (the Phi_depth prediction, the
-    #   paper's choice) or "sensor" (RGBD / SfM depth); read by the trainer, which passes that depth
+    # depth to warp with: "network" (the Phi_depth prediction, the paper's choice) or "sensor"
+    # (RGBD / SfM depth); read by the trainer, which passes that depth to augment_batch
+    depth_source: Literal["network", "sensor"] = "network"
 
     # --- the perturbation (camera motion, drawn per sample) -------------------------------------
     rotation_deg: float = 3.0  # max rotation about the camera centre (uniform axis, angle U[0, max])
@@ -39,11 +41,14 @@ class AugmentConfig:
     #   the image (height and width); the whole image if that window has no valid depth
 
     # --- the warp (forward splatting with a z-buffer) -------------------------------------------
-    splat: str = "bilinear"  # footprint of a warped pixel: "bilinear" (2x2 neighbours, bilinear
-    #   weights; no cracks up to 2x magnification) or "nearest" (1 pixel)
-    colour: str = "backward"  # colour of a warped pixel: "backward" (sample the source image
-    #   bilinearly where the warped depth says the pixel came from, using only source pixels of
-    #   agreeing depth; sharper) or "splat" (blend the colours of the z-buffer's winning samples)
+
+    # footprint of a warped pixel: "bilinear" (2x2 neighbours, bilinear weights; no cracks up to
+    # 2x magnification) or "nearest" (1 pixel)
+    splat: Literal["bilinear", "nearest"] = "bilinear"
+    # colour of a warped pixel: "backward" (sample the source image bilinearly where the warped
+    # depth says the pixel came from, using only source pixels of agreeing depth; sharper) or
+    # "splat" (blend the colours of the z-buffer's winning samples)
+    colour: Literal["backward", "splat"] = "backward"
     colour_tolerance: float = 0.05  # "backward": source pixels within this relative depth of the
     #   warped point are the same surface
     blend_tolerance: float = 0.01  # relative depth band of the z-buffer: samples with
@@ -66,7 +71,8 @@ class AugmentConfig:
         if not 0.0 <= self.probability <= 1.0:
             raise ValueError(f"augment.probability: expected [0, 1], got {self.probability}")
         if self.depth_source not in DEPTH_SOURCES:
-            raise ValueError(f"augment.depth_source: expected one of {DEPTH_SOURCES}, got {self.depth_source!r}")
+            raise ValueError(f"augment.depth_source: expected one of {DEPTH_SOURCES}, "
+                             f"got {self.depth_source!r}")
         for name in ("rotation_deg", "orbit_deg"):
             if not 0.0 <= getattr(self, name) <= 90.0:
                 raise ValueError(f"augment.{name}: expected [0, 90], got {getattr(self, name)}")

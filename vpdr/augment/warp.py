@@ -56,9 +56,10 @@ def _check(image, depth, K, dR, dT, valid):
 def _to_pixels(K, X, ok, H, W):
     """Project (B, N, 3) points; returns quantized uv (B, N, 2), z (B, N) and in-range mask."""
     uv, z = project(K, X)
-    ok = ok & (z > 0) & torch.isfinite(uv).all(-1)
-    # far outside the image or invalid: park at -10 (never in bounds) before any integer maths
-    ok = ok & (uv.abs() < 4 * (H + W)).all(-1)
+    # behind the camera, non-finite, or far outside the image: park at -10 (never in bounds)
+    # before any integer maths (the comparisons are False for NaN)
+    lim = 4 * (H + W)
+    ok = ok & (z > 0) & (uv[..., 0].abs() < lim) & (uv[..., 1].abs() < lim)
     uv = torch.where(ok[..., None], torch.round(uv * _SUBPIXEL) / _SUBPIXEL, torch.full_like(uv, -10.0))
     return uv, z, ok
 
@@ -174,40 +175,48 @@ def warp(image: torch.Tensor, depth: torch.Tensor, K: torch.Tensor, dR: torch.Te
     # on a slanted surface the raw depths of samples up to a pixel away differ by the slope, which
     # would bias a nearest-depth z-buffer towards the near side.
     gu, gv = _target_depth_gradient(uv.reshape(B, H, W, 2), z.reshape(B, H, W), inside.reshape(B, H, W))
-    zt = z[..., None] + gu.reshape(B, HW, 1) * (tu - uv[..., 0:1]) + gv.reshape(B, HW, 1) * (tv - uv[..., 1:2])
+    zt = (z[..., None] + gu.reshape(B, HW, 1) * (tu - uv[..., 0:1])
+          + gv.reshape(B, HW, 1) * (tv - uv[..., 1:2]))
     keep &= zt > 0
+    # No compaction (boolean indexing was the main cost): dropped candidates go to a spare slot
+    # at index B * HW with depth inf and weight 0.
+    N = B * HW
     boff = (torch.arange(B, device=dev) * HW)[:, None, None]
-    tgt = (boff + tv.long().clamp(0, H - 1) * W + tu.long().clamp(0, W - 1))[keep]  # flat target index
-    src = (boff + torch.arange(HW, device=dev)[None, :, None]).expand(B, HW, k)[keep]  # flat source
-    zc = zt[keep]
-    wc = w[keep]
+    tgt = boff + tv.long().clamp(0, H - 1) * W + tu.long().clamp(0, W - 1)
+    tgt = torch.where(keep, tgt, torch.full_like(tgt, N)).reshape(-1)  # flat target index
+    src = (boff + torch.arange(HW, device=dev)[None, :, None]).expand(B, HW, k).reshape(-1)  # flat source
+    keep = keep.reshape(-1)
+    zc = torch.where(keep, zt.reshape(-1), torch.full((), torch.inf, dtype=gdt, device=dev))
+    wc = torch.where(keep, w.reshape(-1), torch.zeros((), dtype=gdt, device=dev))
 
     # --- z-buffer ------------------------------------------------------------------------------
-    zmin = torch.full((B * HW,), torch.inf, dtype=gdt, device=dev)
+    zmin = torch.full((N + 1,), torch.inf, dtype=gdt, device=dev)
     zmin.scatter_reduce_(0, tgt, zc, reduce="amin", include_self=True)
-    img_flat = image.permute(0, 2, 3, 1).reshape(B * HW, C)
+    img_flat = image.permute(0, 2, 3, 1).reshape(N, C)
     splat_colour = cfg.colour == "splat"
     out_c = None
     if cfg.blend_tolerance > 0:
-        front = zc <= zmin[tgt] * (1.0 + cfg.blend_tolerance)
-        tgt, src, zc, wc = tgt[front], src[front], zc[front], wc[front]
-        wsum = torch.zeros(B * HW, dtype=gdt, device=dev).index_add_(0, tgt, wc)
+        front = keep & (zc <= zmin.take(tgt) * (1.0 + cfg.blend_tolerance))
+        wf = torch.where(front, wc, torch.zeros_like(wc))
+        zf = torch.where(front, zc, torch.zeros_like(zc))
+        wsum = torch.zeros(N + 1, dtype=gdt, device=dev).index_add_(0, tgt, wf)[:N]
         hole = wsum <= 0
         den = torch.where(hole, torch.ones_like(wsum), wsum)
-        out_z = torch.zeros(B * HW, dtype=gdt, device=dev).index_add_(0, tgt, wc * zc) / den
+        out_z = torch.zeros(N + 1, dtype=gdt, device=dev).index_add_(0, tgt, wf * zf)[:N] / den
         if splat_colour:
-            out_c = torch.zeros(B * HW, C, dtype=gdt, device=dev).index_add_(
-                0, tgt, wc[:, None] * img_flat[src].to(gdt)) / den[:, None]
+            out_c = torch.zeros(N + 1, C, dtype=gdt, device=dev).index_add_(
+                0, tgt, wf[:, None] * img_flat.to(gdt).repeat_interleave(k, dim=0))[:N] / den[:, None]
     else:
         # winner takes all: the nearest depth, then the smallest source index (deterministic ties)
-        at_min = zc == zmin[tgt]
-        big = B * HW
-        win = torch.full((B * HW,), big, dtype=torch.long, device=dev)
-        win.scatter_reduce_(0, tgt[at_min], src[at_min], reduce="amin", include_self=True)
-        hole = win == big
-        out_z = zmin
+        at_min = keep & (zc == zmin.take(tgt))
+        win = torch.full((N + 1,), N, dtype=torch.long, device=dev)
+        win.scatter_reduce_(0, torch.where(at_min, tgt, torch.full_like(tgt, N)), src, reduce="amin",
+                            include_self=True)
+        win = win[:N]
+        hole = win == N
+        out_z = zmin[:N]
         if splat_colour:
-            out_c = img_flat[win.clamp_max(big - 1)].to(gdt)
+            out_c = img_flat[win.clamp_max(N - 1)].to(gdt)
     out_z = torch.where(hole, torch.zeros_like(out_z), out_z).reshape(B, H, W)
     hole = hole.reshape(B, H, W)
 
@@ -241,8 +250,10 @@ def _backward_colour(img_flat, d, src_ok, z_t, hole, K, dR, dT, cfg):
     """Sample the source image at the source position of every non-hole target pixel.
 
     Bilinear over the 4 source pixels around the position, keeping only those whose depth agrees
-    (relative ``cfg.colour_tolerance``) with the point's source depth; if none agrees, all valid
-    ones are used. Returns colours (B*HW, C) and found (B, H, W) (False: no valid source pixel).
+    (relative ``cfg.colour_tolerance``) with the point's source depth. If none agrees (measured
+    0.01-0.1% of the pixels with GT depth, 0.1-1% with noisy sensor depth: depth edges) the pixel
+    becomes a hole rather than take another surface's colour. Returns colours (B*HW, C) and found
+    (B, H, W).
     """
     B, H, W = z_t.shape
     HW = H * W
@@ -255,11 +266,9 @@ def _backward_colour(img_flat, d, src_ok, z_t, hole, K, dR, dT, cfg):
     idx = (torch.arange(B, device=dev) * HW)[:, None, None] + tv.long().clamp(0, H - 1) * W \
         + tu.long().clamp(0, W - 1)
     dn = d.reshape(-1)[idx]
-    valid_n = inb & src_ok.reshape(-1)[idx]
-    agree = valid_n & ((dn - zs[..., None]).abs() <= cfg.colour_tolerance * zs[..., None])
-    any_agree = agree.any(-1, keepdim=True)
-    use = torch.where(any_agree, agree, valid_n)
-    wu = torch.where(use, w, torch.zeros_like(w))
+    same_surface = (dn - zs[..., None]).abs() <= cfg.colour_tolerance * zs[..., None]
+    agree = inb & src_ok.reshape(-1)[idx] & same_surface
+    wu = torch.where(agree, w, torch.zeros_like(w))
     wsum = wu.sum(-1)
     found = wsum > 0
     cols = img_flat[idx.reshape(-1)].reshape(B, HW, 4, -1).to(w.dtype)

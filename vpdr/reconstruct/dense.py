@@ -37,11 +37,14 @@ log = logging.getLogger(__name__)
 class DenseConfig:
     """Options of :func:`dense_depth`."""
 
-    # Neighbours per reference frame: the nearest registered frames in index whose triangulation
-    # angle (at the sparse points' centre) lies in [min_angle_deg, max_angle_deg].
+    # Neighbours per reference frame: the registered frames whose triangulation angle (at the
+    # centre of the sparse points the frame sees) lies in [min_angle_deg, max_angle_deg], closest
+    # to target_angle_deg first (small angles give imprecise depth, large ones hard matching).
+    # Chosen by viewpoint, not by index, so unordered photo sets and loop closures work too.
     n_neighbours: int = 4
     min_angle_deg: float = 3.0
     max_angle_deg: float = 40.0
+    target_angle_deg: float = 10.0
     # SGBM (OpenCV StereoSGBM, 3-way mode) on grey images.
     block_size: int = 5
     uniqueness_ratio: int = 10
@@ -263,20 +266,26 @@ def pair_depth(grey_ref: np.ndarray, grey_src: np.ndarray, K: np.ndarray, R_rel:
     return depth
 
 
-def _select_neighbours(i, registered, C, X0, cfg: DenseConfig) -> list[int]:
+def select_neighbours(i: int, registered: np.ndarray, C: np.ndarray, X0: np.ndarray, cfg: DenseConfig
+                      ) -> list[int]:
+    """Neighbour frames for reference frame ``i`` (see :class:`DenseConfig`).
+
+    Args:
+        registered: (N,) bool; C: (N, 3) camera centres; X0: (3,) the point the angles are measured at.
+
+    Returns:
+        up to ``cfg.n_neighbours`` frame indices, best first (ties: nearer in index first).
+    """
     idx = np.flatnonzero(registered)
     idx = idx[idx != i]
-    order = idx[np.argsort(np.abs(idx - i), kind="stable")]
-    out = []
-    for j in order:
-        a, b = C[i] - X0, C[j] - X0
-        cos = a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12)
-        ang = math.degrees(math.acos(float(np.clip(cos, -1.0, 1.0))))
-        if cfg.min_angle_deg <= ang <= cfg.max_angle_deg:
-            out.append(int(j))
-        if len(out) == cfg.n_neighbours:
-            break
-    return out
+    a = C[i] - X0
+    b = C[idx] - X0
+    cos = b @ a / np.maximum(np.linalg.norm(a) * np.linalg.norm(b, axis=1), 1e-12)
+    ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    ok = (ang >= cfg.min_angle_deg) & (ang <= cfg.max_angle_deg)
+    idx, ang = idx[ok], ang[ok]
+    order = np.lexsort((np.abs(idx - i), np.abs(ang - cfg.target_angle_deg)))
+    return [int(j) for j in idx[order[:cfg.n_neighbours]]]
 
 
 def fuse_depths(depths: np.ndarray, cfg: DenseConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -368,7 +377,7 @@ def dense_depth(images: np.ndarray, K: np.ndarray, R: np.ndarray, T: np.ndarray,
             return i, None
         X0 = np.median((Xi - T[i]) @ R[i], axis=0)  # centre of the visible points, world frame
         ests = []
-        for j in _select_neighbours(i, registered, C, X0, cfg):
+        for j in select_neighbours(i, registered, C, X0, cfg):
             R_rel, T_rel = relative_pose(R[i], T[i], R[j], T[j])
             d = pair_depth(greys[i], greys[j], K, R_rel, T_rel, Xi, cfg)
             if d is not None:

@@ -53,14 +53,21 @@ class FuseConfig:
     silhouettes, which fall between object and background)."""
     merge_voxel: float = 0.004
     """Voxel size (x r) of the merged cloud: points in one voxel are averaged (noise, memory)."""
+    min_density: float = 1.5
+    """If fewer than this many times ``n_points`` remain, merge again with a smaller voxel (once)."""
     isolate: bool = True
     """Cut the object out of the scene (ground plane + camera cylinder); False keeps everything."""
+    precut_radius: float = 1.0
+    """Before merging, drop points farther than this (x r) from the axis of the camera circle (walls
+    and clutter outside the path: less to merge and a floor-dominated RANSAC)."""
     plane_distance: float = 0.01
     """RANSAC inlier distance (x r) of the ground plane."""
     plane_iterations: int = 1000
     """RANSAC iterations of ``segment_plane``."""
     plane_max_tilt_deg: float = 30.0
     """A plane is the ground only if its normal is within this angle of the camera-circle normal."""
+    plane_samples: int = 200000
+    """RANSAC runs on at most this many random points (segment_plane on 1.6M points took 11 s)."""
     plane_max_tries: int = 4
     """Planes tried (the largest first; walls are skipped) before giving up on a ground plane."""
     plane_margin: float = 0.02
@@ -94,8 +101,9 @@ class TSDFConfig:
     """Truncation in voxels; keep it under the thinnest part (5 cm chair legs: 8 cm ruined them)."""
     depth_max: float = 4.0
     """Depth beyond this is not integrated."""
-    block_count: int = 50000
-    """Initial number of 16^3 voxel blocks (grows when needed)."""
+    block_count: int = 4000
+    """Initial number of 16^3 voxel blocks; grows when needed. Blocks are allocated up front
+    (50000 blocks are 4 GB of tsdf/weight/colour)."""
     weight_threshold: float = 3.0
     """Surface voxels seen fewer times than this are not extracted."""
 
@@ -165,11 +173,38 @@ def camera_frame_of_path(R, T):
     return {"centre": centre, "up": up, "radius": max(radius, 1e-12), "C": C}
 
 
-def _merge_depth(D, D_conf, K, R, T, cfg: FuseConfig, voxel: float):
-    """Back-project all frames into the world and voxel-merge; returns (M, 3) float64."""
+def voxel_mean(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Average the points that fall into each cubic voxel of side ``voxel``.
+
+    NumPy sort-based (``np.unique`` + ``np.bincount``): Open3D's legacy ``voxel_down_sample`` took
+    48 s on the 3.5M points of one 45-frame 320x240 sequence, this takes about a second.
+
+    Args:
+        points: (M, 3) float64.
+
+    Returns:
+        (V, 3) float64 voxel means.
+    """
+    if len(points) == 0:
+        return points.reshape(0, 3)
+    q = np.floor(points / voxel).astype(np.int64)
+    q -= q.min(0)
+    dims = q.max(0) + 1
+    key = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    sums = np.stack([np.bincount(inv, weights=points[:, k], minlength=len(cnt)) for k in range(3)], axis=1)
+    return sums / cnt[:, None]
+
+
+def _merge_depth(D, D_conf, K, R, T, cfg: FuseConfig, voxel: float, keep_region=None):
+    """Back-project all frames into the world and voxel-merge; returns (M, 3) float64.
+
+    ``keep_region``: optional (centre (3,), up (3,), radius): points farther than ``radius`` from
+    the vertical axis are dropped before merging (walls and clutter outside the camera path).
+    """
     Rc, Tc = invert_pose(R, T)  # camera-to-world
     s = max(1, int(cfg.pixel_stride))
-    merged = o3d.geometry.PointCloud()
+    merged = np.zeros((0, 3))
     batch: list[np.ndarray] = []
     n_batch = 0
     for i in tqdm(range(len(D)), desc="fuse: merge depth", disable=not sys.stderr.isatty()):
@@ -179,21 +214,28 @@ def _merge_depth(D, D_conf, K, R, T, cfg: FuseConfig, voxel: float):
             valid &= np.asarray(D_conf[i]) >= cfg.min_confidence
         if cfg.edge_threshold > 0:
             valid &= ~edge_mask(np.where(valid, d, 0.0), cfg.edge_threshold)
-        X = depth_to_points(np.where(valid, d, 0.0), K[i])[::s, ::s][valid[::s, ::s]]
+        X = depth_to_points(np.where(valid, d, 0.0), K[i])[::s, ::s][valid[::s, ::s]] @ Rc[i].T + Tc[i]
+        if keep_region is not None and len(X):
+            centre, up, radius = keep_region
+            rel = X - centre
+            X = X[np.sum(rel**2, 1) - (rel @ up) ** 2 < radius**2]
         if len(X):
-            batch.append(X @ Rc[i].T + Tc[i])
+            batch.append(X)
             n_batch += len(X)
-        if n_batch > 3_000_000 or (i == len(D) - 1 and batch):
-            allp = np.concatenate(batch + [np.asarray(merged.points)])
-            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(allp))
-            merged = pc.voxel_down_sample(voxel)
+        if batch and (n_batch > 5_000_000 or i == len(D) - 1):
+            merged = voxel_mean(np.concatenate(batch + [merged]), voxel)
             batch, n_batch = [], 0
-    return np.asarray(merged.points)
+    return merged
 
 
-def _ground_plane(pcd, path, r, cfg: FuseConfig):
-    """Largest plane whose normal is near ``up``, oriented towards the cameras; or None."""
-    rest = pcd
+def _ground_plane(pts, path, r, cfg: FuseConfig):
+    """Largest plane whose normal is near ``up``, oriented towards the cameras; or None.
+
+    Returns (n (3,), d, inlier count) with ``n . x + d > 0`` on the cameras' side.
+    """
+    rng = np.random.default_rng(cfg.seed)
+    sub = pts[rng.choice(len(pts), cfg.plane_samples, replace=False)] if len(pts) > cfg.plane_samples else pts
+    rest = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sub))
     for _ in range(cfg.plane_max_tries):
         if len(rest.points) < 100:
             return None
@@ -204,11 +246,55 @@ def _ground_plane(pcd, path, r, cfg: FuseConfig):
         n, d = n / norm, d / norm
         if np.mean(path["C"] @ n + d) < 0:  # cameras above the plane
             n, d = -n, -d
-        tilt = np.degrees(np.arccos(np.clip(abs(n @ path["up"]), -1, 1)))
-        if tilt <= cfg.plane_max_tilt_deg and n @ path["up"] > 0:
-            return n, d, len(inl)
+        tilt = np.degrees(np.arccos(np.clip(n @ path["up"], -1, 1)))
+        if tilt <= cfg.plane_max_tilt_deg:
+            n_inl = int(np.sum(np.abs(pts @ n + d) < cfg.plane_distance * r))
+            return n, d, n_inl
         rest = rest.select_by_index(inl, invert=True)
     return None
+
+
+def _merge_and_isolate(D, D_conf, K, R, T, cfg, path, voxel, info):
+    """Merge the frames at ``voxel`` and cut out the object; returns (pcd, info, timings)."""
+    info = dict(info)
+    timings = {}
+    r = path["radius"]
+    t = time.perf_counter()
+    region = (path["centre"], path["up"], cfg.precut_radius * r) if cfg.isolate else None
+    pts = _merge_depth(D, D_conf, K, R, T, cfg, voxel, region)
+    timings["merge"] = time.perf_counter() - t
+    info["n_merged"] = len(pts)
+    if len(pts) == 0:
+        raise ValueError("fuse_pointcloud: no valid depth to fuse (all zero, or below min_confidence)")
+    t = time.perf_counter()
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    if cfg.isolate:
+        o3d.utility.random.seed(cfg.seed)  # RANSAC
+        plane = _ground_plane(pts, path, r, cfg)
+        up, centre = path["up"], path["centre"]
+        keep = np.ones(len(pts), bool)
+        if plane is None:
+            log.warning("fuse_pointcloud: no ground plane found; isolating the object by the cylinder only")
+        else:
+            n, d, n_inl = plane
+            up = n
+            info["plane"] = np.array([*n, d])
+            info["n_plane_inliers"] = n_inl
+            keep &= pts @ n + d > cfg.plane_margin * r
+        rel = pts - centre
+        horiz = rel - np.outer(rel @ up, up)
+        keep &= np.linalg.norm(horiz, axis=1) < cfg.cylinder_radius * r
+        info["up"] = up
+        pcd = pcd.select_by_index(np.flatnonzero(keep))
+    info["n_isolated"] = len(pcd.points)
+    if len(pcd.points) < cfg.outlier_neighbours + 1:
+        raise ValueError(f"fuse_pointcloud: only {len(pcd.points)} points left after isolating the object "
+                         f"(cylinder radius {cfg.cylinder_radius} x path radius {r:.3g}); is the object at "
+                         "the centre of the camera path?")
+    pcd, _ = pcd.remove_statistical_outlier(cfg.outlier_neighbours, cfg.outlier_std_ratio)
+    info["n_inliers"] = len(pcd.points)
+    timings["isolate"] = time.perf_counter() - t
+    return pcd, info, timings
 
 
 def fuse_pointcloud(D, D_conf, K, R, T, cfg: FuseConfig | None = None):
@@ -234,44 +320,20 @@ def fuse_pointcloud(D, D_conf, K, R, T, cfg: FuseConfig | None = None):
         raise ValueError(f"FuseConfig.sampling must be one of {SAMPLINGS}, got {cfg.sampling!r}")
     D, K, R, T = _check_fuse_inputs(D, D_conf, K, R, T)
     timings = {}
-    t = time.perf_counter()
     path = camera_frame_of_path(R, T)
     r = path["radius"]
-    pts = _merge_depth(D, D_conf, K, R, T, cfg, cfg.merge_voxel * r)
-    timings["merge"] = time.perf_counter() - t
-    info = {"path_radius": r, "centre": path["centre"], "up": path["up"], "plane": None,
-            "n_merged": len(pts)}
-    if len(pts) == 0:
-        raise ValueError("fuse_pointcloud: no valid depth to fuse (all zero, or below min_confidence)")
-
-    t = time.perf_counter()
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    if cfg.isolate:
-        o3d.utility.random.seed(cfg.seed)  # RANSAC
-        plane = _ground_plane(pcd, path, r, cfg)
-        up, centre = path["up"], path["centre"]
-        keep = np.ones(len(pts), bool)
-        if plane is None:
-            log.warning("fuse_pointcloud: no ground plane found; isolating the object by the cylinder only")
-        else:
-            n, d, n_inl = plane
-            up = n
-            info["plane"] = np.array([*n, d])
-            info["n_plane_inliers"] = n_inl
-            keep &= pts @ n + d > cfg.plane_margin * r
-        rel = pts - centre
-        horiz = rel - np.outer(rel @ up, up)
-        keep &= np.linalg.norm(horiz, axis=1) < cfg.cylinder_radius * r
-        info["up"] = up
-        pcd = pcd.select_by_index(np.flatnonzero(keep))
-    info["n_isolated"] = len(pcd.points)
-    if len(pcd.points) < cfg.outlier_neighbours + 1:
-        raise ValueError(f"fuse_pointcloud: only {len(pcd.points)} points left after isolating the object "
-                         f"(cylinder radius {cfg.cylinder_radius} x path radius {r:.3g}); is the object at "
-                         "the centre of the camera path?")
-    pcd, _ = pcd.remove_statistical_outlier(cfg.outlier_neighbours, cfg.outlier_std_ratio)
-    info["n_inliers"] = len(pcd.points)
-    timings["isolate"] = time.perf_counter() - t
+    info = {"path_radius": r, "centre": path["centre"], "up": path["up"], "plane": None}
+    voxel = cfg.merge_voxel * r
+    for attempt in range(2):
+        pcd, info, timings = _merge_and_isolate(D, D_conf, K, R, T, cfg, path, voxel, info)
+        M = len(pcd.points)
+        if M >= cfg.min_density * cfg.n_points or attempt == 1:
+            break
+        # Too few points for an even sample: the surface density goes as 1 / voxel^2.
+        voxel *= max(np.sqrt(M / (cfg.min_density * cfg.n_points)), 0.25)
+        log.info("fuse_pointcloud: %d points for %d samples; merging again with voxel %.3g", M,
+                 cfg.n_points, voxel)
+    info["merge_voxel"] = voxel
 
     t = time.perf_counter()
     M = len(pcd.points)

@@ -78,6 +78,11 @@ def ground_truth_dir(wildcards):
     return f"{SYNTH}/{wildcards.category}/ground_truth/{wildcards.sequence}"
 
 
+def synth_config(wildcards):
+    """The synth: section with the category's own overrides."""
+    return {**config["synth"], **category_config(wildcards.category).get("synth", {})}
+
+
 def n_test_images(wildcards):
     return category_config(wildcards.category)["n_test_images"]
 

@@ -8,7 +8,7 @@ rule synth_sequence:
         ground_truth=directory(f"{SYNTH}/{{category}}/ground_truth/{{sequence}}"),
     params:
         index=sequence_index,
-        synth=config["synth"],
+        synth=synth_config,
         seed=config["seed"],
     log:
         "logs/synth_sequence/{category}/{sequence}.log",
@@ -27,7 +27,7 @@ rule synth_testset:
     output:
         directory(f"{SYNTH}/{{category}}/testset"),
     params:
-        synth=config["synth"],
+        synth=synth_config,
         seed=config["seed"],
         n_images=n_test_images,
     log:

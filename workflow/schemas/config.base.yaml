@@ -65,4 +65,8 @@ properties:
           type: integer
           minimum: 0
           description: Single images of unseen instances in the Pascal3D-style test set (synthetic data only).
+        synth:
+          type: object
+          description: "Overrides of the synth: section for this category (e.g. more frames for RGBD tracking)."
+          default: {}
 $defs: {}

@@ -95,6 +95,10 @@ properties:
           minimum: 0
           description: Single images of unseen instances in the Pascal3D-style test set (synthetic data
             only).
+        synth:
+          type: object
+          description: 'Overrides of the synth: section for this category (e.g. more frames for RGBD tracking).'
+          default: {}
   synth:
     $ref: '#/$defs/synth'
     default: {}
@@ -505,19 +509,32 @@ $defs:
     properties:
       n_neighbours:
         type: integer
-        description: 'Neighbours per reference frame: the nearest registered frames in index whose triangulation
-          angle (at the sparse points'' centre) lies in [min_angle_deg, max_angle_deg].'
+        description: 'Neighbours per reference frame: the registered frames whose triangulation angle
+          (at the centre of the sparse points the frame sees) lies in [min_angle_deg, max_angle_deg],
+          closest to target_angle_deg first (small angles give imprecise depth, large ones hard matching).
+          Chosen by viewpoint, not by index, so unordered photo sets and loop closures work too.'
         default: 4
       min_angle_deg:
         type: number
-        description: 'Neighbours per reference frame: the nearest registered frames in index whose triangulation
-          angle (at the sparse points'' centre) lies in [min_angle_deg, max_angle_deg].'
+        description: 'Neighbours per reference frame: the registered frames whose triangulation angle
+          (at the centre of the sparse points the frame sees) lies in [min_angle_deg, max_angle_deg],
+          closest to target_angle_deg first (small angles give imprecise depth, large ones hard matching).
+          Chosen by viewpoint, not by index, so unordered photo sets and loop closures work too.'
         default: 3.0
       max_angle_deg:
         type: number
-        description: 'Neighbours per reference frame: the nearest registered frames in index whose triangulation
-          angle (at the sparse points'' centre) lies in [min_angle_deg, max_angle_deg].'
+        description: 'Neighbours per reference frame: the registered frames whose triangulation angle
+          (at the centre of the sparse points the frame sees) lies in [min_angle_deg, max_angle_deg],
+          closest to target_angle_deg first (small angles give imprecise depth, large ones hard matching).
+          Chosen by viewpoint, not by index, so unordered photo sets and loop closures work too.'
         default: 40.0
+      target_angle_deg:
+        type: number
+        description: 'Neighbours per reference frame: the registered frames whose triangulation angle
+          (at the centre of the sparse points the frame sees) lies in [min_angle_deg, max_angle_deg],
+          closest to target_angle_deg first (small angles give imprecise depth, large ones hard matching).
+          Chosen by viewpoint, not by index, so unordered photo sets and loop closures work too.'
+        default: 10.0
       block_size:
         type: integer
         description: SGBM (OpenCV StereoSGBM, 3-way mode) on grey images.
@@ -744,6 +761,11 @@ $defs:
         type: boolean
         description: Cut the object out of the scene (ground plane + camera cylinder); False keeps everything.
         default: true
+      precut_radius:
+        type: number
+        description: 'Before merging, drop points farther than this (x r) from the axis of the camera
+          circle (walls and clutter outside the path: less to merge and a floor-dominated RANSAC).'
+        default: 1.0
       plane_distance:
         type: number
         description: RANSAC inlier distance (x r) of the ground plane.
@@ -757,6 +779,11 @@ $defs:
         description: A plane is the ground only if its normal is within this angle of the camera-circle
           normal.
         default: 30.0
+      plane_samples:
+        type: integer
+        description: RANSAC runs on at most this many random points (segment_plane on 1.6M points took
+          11 s).
+        default: 200000
       plane_max_tries:
         type: integer
         description: Planes tried (the largest first; walls are skipped) before giving up on a ground
@@ -1096,9 +1123,11 @@ $defs:
         description: probability that a sample is replaced by its augmented view
         default: 0.5
       depth_source:
-        type: string
+        enum:
+        - network
+        - sensor
         description: 'depth to warp with: "network" (the Phi_depth prediction, the paper''s choice) or
-          "sensor" (RGBD / SfM depth); read by the trainer, which passes that depth'
+          "sensor" (RGBD / SfM depth); read by the trainer, which passes that depth to augment_batch'
         default: network
       rotation_deg:
         type: number
@@ -1124,12 +1153,16 @@ $defs:
           width); the whole image if that window has no valid depth
         default: 0.5
       splat:
-        type: string
+        enum:
+        - bilinear
+        - nearest
         description: 'footprint of a warped pixel: "bilinear" (2x2 neighbours, bilinear weights; no cracks
           up to 2x magnification) or "nearest" (1 pixel)'
         default: bilinear
       colour:
-        type: string
+        enum:
+        - backward
+        - splat
         description: 'colour of a warped pixel: "backward" (sample the source image bilinearly where the
           warped depth says the pixel came from, using only source pixels of agreeing depth; sharper)
           or "splat" (blend the colours of the z-buffer''s winning samples)'

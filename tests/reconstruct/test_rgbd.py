@@ -1,0 +1,178 @@
+"""RGBD tracking against ground truth: real 7-Scenes RedKitchen and the synthetic chair; bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import pytest
+
+from vpdr.geometry import invert_pose, look_at
+from vpdr.io import sequence as seqio
+from vpdr.reconstruct.fuse import fuse_pointcloud
+from vpdr.reconstruct.rgbd import RGBDConfig, check_rgbd_inputs, pose_errors, track_rgbd
+
+SEVEN_SCENES = Path(__file__).resolve().parents[3] / "shared" / "data" / "7scenes_redkitchen_000-149"
+
+
+def load_7scenes(n: int = 150, stride: int = 1):
+    """Colour, depth (metres), K and world-to-camera GT poses of RedKitchen frames 0..n-1."""
+    if not (SEVEN_SCENES / "camera-intrinsics.txt").exists():
+        pytest.skip(f"7-Scenes RedKitchen not found at {SEVEN_SCENES} (needs ../shared/data beside the repo)")
+    ids = range(0, n, stride)
+    colors = np.stack([seqio.read_rgb(SEVEN_SCENES / f"frame-{i:06d}.color.jpg") for i in ids])
+    depths = np.stack([seqio.read_depth_png(SEVEN_SCENES / f"frame-{i:06d}.depth.png") for i in ids])
+    depths[depths >= 65.0] = 0.0  # 65535 mm marks "no reading" in some 7-Scenes frames
+    c2w = np.stack([np.loadtxt(SEVEN_SCENES / f"frame-{i:06d}.pose.txt") for i in ids])  # camera-to-world
+    R, T = invert_pose(c2w[:, :3, :3], c2w[:, :3, 3])
+    K = np.loadtxt(SEVEN_SCENES / "camera-intrinsics.txt")
+    return colors, depths, K, R, T
+
+
+@pytest.fixture(scope="module")
+def redkitchen():
+    return load_7scenes()
+
+
+@pytest.mark.shared_data
+@pytest.mark.parametrize("method", ["hybrid", "frame_to_model"])
+def test_redkitchen_meets_target(redkitchen, method):
+    colors, depths, K, R_gt, T_gt = redkitchen
+    if method == "frame_to_model":  # the slower alternative: the first 60 frames are enough to check it
+        colors, depths, R_gt, T_gt = colors[:60], depths[:60], R_gt[:60], T_gt[:60]
+    res = track_rgbd(colors, depths, K, RGBDConfig(method=method), name="redkitchen")
+    assert res.status == "ok" and res.tracked.all(), res.reason
+    assert np.allclose(res.R[0], np.eye(3)) and np.allclose(res.T[0], 0)
+    # Rigid alignment fitted on centres and on points one viewing distance along the camera axes
+    # (centres alone leave the rotation about this nearly planar path free: pose_errors docstring).
+    view = float(np.median(depths[depths > 0]))
+    e = pose_errors(res.R, res.T, R_gt, T_gt, axis_length=view)
+    assert e["rot_med_deg"] < 1.5, e["rot_med_deg"]
+    assert e["centre_med"] < 0.03, e["centre_med"]
+
+
+@pytest.fixture(scope="module")
+def chair(tmp_path_factory):
+    synth = pytest.importorskip("vpdr.synth")
+    root = tmp_path_factory.mktemp("chair")
+    meta = synth.generate_sequence("chair", 0, root / "seq", root / "gt", synth.SynthConfig(), seed=0)
+    seq, gt = root / "seq", root / "gt"
+    colors = np.stack([seqio.read_rgb(p) for p in seqio.list_frames(seq / seqio.RGB_DIR)])
+    depths = np.stack([seqio.read_depth_png(p) for p in seqio.list_frames(seq / seqio.DEPTH_DIR)])
+    K = seqio.read_intrinsics(seq / seqio.INTRINSICS)["K"]
+    cams = seqio.read_cameras(gt / seqio.CAMERAS)
+    res = track_rgbd(colors, depths, K, RGBDConfig(), name="chair_0")
+    return {"colors": colors, "depths": depths, "K": K, "R": cams["R"], "T": cams["T"], "meta": meta,
+            "gt": gt, "res": res}
+
+
+def test_chair_meets_target(chair):
+    res, r = chair["res"], chair["meta"]["path_radius"]
+    assert res.method == "hybrid" and res.status == "ok", res.reason
+    assert res.tracked.mean() >= 0.9
+    e = pose_errors(res.R, res.T, chair["R"], chair["T"], mask=res.tracked)
+    assert e["rot_med_deg"] < 2.0, e["rot_med_deg"]
+    assert e["centre_med"] < 0.03 * r, (e["centre_med"], r)
+    # The circular path constrains the rotation: the centres-only fit (the quality gate's) agrees.
+    assert e["rot_med_deg_centres_only"] < 2.0 and e["centre_med_centres_only"] < 0.03 * r
+
+
+def test_chair_fused_cloud_accuracy(chair):
+    """Fused GT cloud from reconstructed poses and sensor depth vs the GT mesh: median < 2% of size."""
+    res, depths = chair["res"], chair["depths"]
+    pts, info = fuse_pointcloud(depths, (depths > 0).astype(np.float32), chair["K"], res.R, res.T)
+    assert pts.shape == (30000, 3) and not info["with_replacement"]
+    e = pose_errors(res.R, res.T, chair["R"], chair["T"], mask=res.tracked)
+    pts_gt = e["s"] * pts @ e["R_a"].T + e["t"]  # into the canonical frame of the GT mesh
+    mesh = o3d.io.read_triangle_mesh(str(chair["gt"] / seqio.MESH))
+    V = np.asarray(mesh.vertices)
+    size = float(np.linalg.norm(V.max(0) - V.min(0)))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    dist = scene.compute_distance(o3d.core.Tensor(pts_gt.astype(np.float32))).numpy()
+    assert np.median(dist) < 0.02 * size, (np.median(dist), size)
+    # The estimated up direction is the canonical z (the GT frame is z-up).
+    assert (e["R_a"] @ info["up"])[2] > np.cos(np.radians(3))
+
+
+def test_tracking_failure_is_stated_not_raised(chair):
+    """Featureless frames (flat grey wall): Open3D raises "Singular 6x6"; the sequence stops with a reason."""
+    colors, depths = chair["colors"][:16].copy(), chair["depths"][:16].copy()
+    colors[8:], depths[8:] = 128, 1.0
+    for method in ("hybrid", "frame_to_model"):
+        res = track_rgbd(colors, depths, chair["K"], RGBDConfig(method=method, max_consecutive_failures=4),
+                         name="wall")
+        assert res.status == "stopped"
+        assert "tracking lost at frame 8" in res.reason and "singular 6x6" in res.reason
+        assert res.tracked[:8].all() and not res.tracked[8:].any()
+        assert np.isfinite(res.R).all() and np.isfinite(res.T).all()
+
+
+def test_frame_without_depth_is_predicted(chair):
+    colors, depths = chair["colors"][:10], chair["depths"][:10].copy()
+    depths[5] = 0.0
+    res = track_rgbd(colors, depths, chair["K"], name="hole")
+    assert res.status == "ok" and list(np.flatnonzero(~res.tracked)) == [5]
+    assert "1 frames predicted" in res.reason and res.methods_used[5] == "predicted"
+    e = pose_errors(res.R, res.T, chair["R"][:10], chair["T"][:10], mask=res.tracked)
+    assert e["rot_med_deg"] < 2.0
+
+
+def _tiny_sequence(n=3, H=24, W=32, depth=1.5):
+    rng = np.random.default_rng(0)
+    colors = rng.integers(0, 255, (n, H, W, 3), dtype=np.uint8)
+    depths = np.full((n, H, W), depth, np.float32)
+    K = np.array([[30.0, 0, 15.5], [0, 30.0, 11.5], [0, 0, 1]])
+    return colors, depths, K
+
+
+def test_frame_counts_differ():
+    colors, depths, K = _tiny_sequence(5)
+    with pytest.raises(ValueError, match=r"seqA: 5 RGB frames but 4 depth frames"):
+        track_rgbd(colors, depths[:4], K, name="seqA")
+
+
+def test_all_zero_depth():
+    colors, depths, K = _tiny_sequence()
+    with pytest.raises(ValueError, match=r"seqB: depth is all zero"):
+        track_rgbd(colors, depths * 0, K, name="seqB")
+
+
+def test_depth_in_wrong_units():
+    colors, depths, K = _tiny_sequence()
+    # Metres written into the PNG where millimetres belong: read back 1000x too small.
+    with pytest.raises(ValueError, match=r"seqC: median depth 0.0015 m .*millimetres"):
+        track_rgbd(colors, depths / 1000, K, name="seqC")
+    # Millimetres passed as metres: 1000x too large.
+    with pytest.raises(ValueError, match=r"seqD: median depth 1500 m .*divide by 1000"):
+        track_rgbd(colors, depths * 1000, K, name="seqD")
+    check_rgbd_inputs(colors, depths, K, RGBDConfig(), "ok")  # plausible metres pass
+
+
+def test_bad_shapes_and_method():
+    colors, depths, K = _tiny_sequence()
+    with pytest.raises(ValueError, match=r"seqE: RGB frames are \(24, 32\) but depth frames are \(12, 16\)"):
+        track_rgbd(colors, depths[:, ::2, ::2], K, name="seqE")
+    with pytest.raises(ValueError, match=r"at least 2 RGBD frames"):
+        track_rgbd(colors[:1], depths[:1], K)
+    with pytest.raises(ValueError, match=r"RGBDConfig.method"):
+        track_rgbd(colors, depths, K, RGBDConfig(method="icp"))
+
+
+def test_pose_errors_recovers_rigid_gauge():
+    """Poses expressed in another world frame (a rigid gauge) have zero error after alignment."""
+    rng = np.random.default_rng(1)
+    az = np.linspace(0, 1.2, 20)
+    eye = np.stack([2 * np.cos(az), 2 * np.sin(az), 0.5 + 0.01 * rng.normal(size=20)], 1)
+    R, T = look_at(eye, np.zeros(3))
+    Rh, _ = look_at(np.array([0.3, -1.0, 0.4]), np.array([1.0, 0.2, 0.0]))  # some rotation
+    th = np.array([0.5, -0.2, 1.0])
+    # g' = g o h^-1: world points move by h (X' = Rh X + th).
+    R2 = R @ Rh.T
+    T2 = T - (R2 @ th[:, None])[..., 0]
+    e = pose_errors(R2, T2, R, T)
+    assert e["rot_med_deg"] < 1e-6 and e["centre_med"] < 1e-9
+    X = rng.normal(size=(5, 3))
+    assert np.allclose(e["s"] * (X @ Rh.T + th) @ e["R_a"].T + e["t"], X)
+

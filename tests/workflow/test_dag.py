@@ -1,0 +1,63 @@
+"""The whole toy DAG, for real: real Snakemake, synthetic data, COLMAP, RGBD tracking, training,
+evaluation -- and numbers against ground truth at the end."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
+
+
+@pytest.fixture(scope="module")
+def toy_run(tmp_path_factory):
+    work = tmp_path_factory.mktemp("toy_dag")
+    cmd = [SNAKEMAKE, "-j2", "-s", str(REPO / "Snakefile"), "--directory", str(work),
+           "--configfile", str(REPO / "config.yaml"), "--keep-going", "--quiet", "progress", "all"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+    if r.returncode != 0:
+        logs = "\n".join(f"--- {p}\n{p.read_text()[-1500:]}" for p in sorted((work / "logs").rglob("*.log"))
+                         if "Error" in p.read_text() or "Traceback" in p.read_text())
+        pytest.fail(f"toy DAG failed (rc {r.returncode}):\n{r.stderr[-4000:]}\n{logs}")
+    return work
+
+
+@pytest.mark.slow
+def test_every_table_is_produced(toy_run):
+    t = toy_run / "results" / "tables"
+    posest = pd.read_csv(t / "posest.csv")
+    assert {"VpDR-Net", "VPNet + aligned", "VPNet", "VpDR-Net untrained"} <= set(posest["method"])
+    assert set(posest["class"]) == {"car", "chair"}
+    assert set(posest["test_set"]) == {"single-image", "heldout-sequences"}
+    ablation = pd.read_csv(t / "ablation.csv")
+    assert {"VpDR-Net", "VpDR-Net-NoProb", "VpDR-Net-NoDepth", "VpDR-Net-NoAug"} <= set(ablation["method"])
+    completion = pd.read_csv(t / "completion.csv")
+    assert {"Aubry et al. (retrieval)", "VpDR-Net", "VpDR-Net-Fuse", "VpDR-Net-Chamfer"} <= set(completion["method"])
+    assert completion["mVIoU"].between(0, 1).all()
+    depth = pd.read_csv(t / "depth.csv")
+    assert {"VpDR-Net", "BerHu-Net"} <= set(depth["method"]) and set(depth["class"]) == {"chair"}
+    assert (toy_run / "results" / "figures" / "depth_rms.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_vpdr_beats_an_untrained_network_on_relative_rotation(toy_run):
+    p = pd.read_csv(toy_run / "results" / "tables" / "posest.csv")
+    for (cls, ts), g in p.groupby(["class", "test_set"]):
+        trained = g.loc[g["method"] == "VpDR-Net", "e_R_rel"].item()
+        untrained = g.loc[g["method"] == "VpDR-Net untrained", "e_R_rel"].item()
+        assert trained < untrained, f"{cls}/{ts}: e_R_rel {trained:.1f} vs untrained {untrained:.1f}"
+
+
+@pytest.mark.slow
+def test_reconstruction_quality_against_ground_truth(toy_run):
+    q = pd.read_csv(toy_run / "results" / "reconstruction" / "quality.csv")
+    car = q[q["category"] == "car"]
+    assert (car["status"] == "ok").all(), car[["sequence", "reason"]]
+    assert (car["registered_fraction"] >= 0.9).all()
+    assert (car["rot_err_med_deg"] < 1.0).all()
+    assert (car["centre_err_med_rel"] < 0.01).all()
+    # every excluded sequence says why
+    assert q.loc[q["status"] == "excluded", "reason"].str.len().gt(0).all()

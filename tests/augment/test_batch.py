@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import orbit_camera
+from augment_scenes import orbit_camera
 
 from vpdr.augment import AugmentConfig, align_depth_scale, augment_batch
 from vpdr.geometry import compose_poses, depth_to_points, invert_pose, transform_points

@@ -203,3 +203,27 @@ def test_shape_errors():
         warp(img[0], D, K, dR, dT)
     with pytest.raises(ValueError, match="valid"):
         warp(img, D, K, dR, dT, valid=torch.ones(2, 8, 9, dtype=torch.bool))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_cuda_matches_cpu():
+    g = torch.Generator().manual_seed(6)
+    B, H, W = 4, 30, 40
+    v, u = torch.meshgrid(torch.arange(H, dtype=torch.float32), torch.arange(W, dtype=torch.float32),
+                          indexing="ij")
+    depth = (2.0 + 0.01 * u + 0.3 * (u > 20).float()).expand(B, H, W).clone()  # a slanted plane and a step
+    image = torch.rand(B, 3, H, W, generator=g)
+    K = intrinsics(H, W, f=40.0, B=B)
+    w = torch.tensor([[0.0, -1, 0.5], [1, 0, 0], [-0.5, 0, 0]]) * 0.04
+    dR = torch.linalg.matrix_exp(w).expand(B, 3, 3)
+    dT = 0.05 * torch.randn(B, 3, generator=g)
+    for mode in MODES:
+        cfg = AugmentConfig(**mode)
+        cpu = warp(image, depth, K, dR, dT, cfg=cfg)
+        gpu = warp(*(x.cuda() for x in (image, depth, K, dR, dT)), cfg=cfg)
+        same = cpu["hole"] == gpu["hole"].cpu()
+        assert float(same.float().mean()) > 0.999  # float sums in another order may flip a borderline pixel
+        both = ~cpu["hole"] & ~gpu["hole"].cpu()
+        assert torch.allclose(cpu["depth"][both], gpu["depth"].cpu()[both], rtol=1e-5)
+        m = both[:, None].expand_as(image)
+        assert torch.allclose(cpu["image"][m], gpu["image"].cpu()[m], atol=1e-4)

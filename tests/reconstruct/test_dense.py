@@ -269,7 +269,7 @@ def test_patch_match_on_the_sfm_model(tmp_path_factory, tmp_path):
     assert res.ok and Path(res.model_dir, "images.bin").exists()
     args = (res.model_dir, root / "frames" / "images", tmp_path / "dense", res.image_names, (240, 320))
     if not patch_match_available():
-        with pytest.raises(RuntimeError, match="CUDA"):
+        with pytest.raises((RuntimeError, ValueError), match="requires CUDA"):
             patch_match_depth(*args)
         assert (tmp_path / "dense" / "sparse").is_dir() and (tmp_path / "dense" / "images").is_dir()
         return

@@ -15,6 +15,7 @@ import pytest
 from vpdr.geometry import intrinsics_matrix, look_at, opencv_to_colmap_intrinsics
 from vpdr.reconstruct.fuse import (
     FuseConfig,
+    TSDFConfig,
     camera_frame_of_path,
     fuse_pointcloud,
     integrate_tsdf,
@@ -26,7 +27,7 @@ from vpdr.reconstruct.fuse import (
 BOX = (0.4, 0.3, 0.5)  # object extent (metres), standing on z = 0, centred on the z axis
 
 
-def box_scene(n=24, H=120, W=160, radius=1.5, elev_deg=30.0, arc_deg=360.0, noise=0.002, scale=1.0, seed=0):
+def box_scene(n=24, H=180, W=240, radius=1.5, elev_deg=30.0, arc_deg=360.0, noise=0.002, scale=1.0, seed=0):
     """Depth maps (N, H, W) of the box on a floor; K (3, 3); R (N, 3, 3), T (N, 3); the box mesh."""
     box = o3d.geometry.TriangleMesh.create_box(*BOX)
     box.translate((-BOX[0] / 2, -BOX[1] / 2, 0.0))
@@ -40,7 +41,8 @@ def box_scene(n=24, H=120, W=160, radius=1.5, elev_deg=30.0, arc_deg=360.0, nois
     az = np.radians(np.linspace(0, arc_deg, n, endpoint=arc_deg < 360))
     e = np.radians(elev_deg)
     target = np.array([0.0, 0.0, BOX[2] / 2])
-    eye = target + radius * np.stack([np.cos(e) * np.cos(az), np.cos(e) * np.sin(az), np.full(n, np.sin(e))], 1)
+    ring = np.stack([np.cos(e) * np.cos(az), np.cos(e) * np.sin(az), np.full(n, np.sin(e))], 1)
+    eye = target + radius * ring
     R, T = look_at(eye, target, up=(0.0, 0.0, 1.0))
     rng = np.random.default_rng(seed)
     D = np.zeros((n, H, W), np.float32)
@@ -99,8 +101,8 @@ def test_fuse_is_scale_free(scene):
     pts_s, info_s = fuse_pointcloud(Ds, None, K, R, Ts)
     assert np.isclose(info_s["path_radius"], 0.05 * 1.5 * np.cos(np.radians(30)), rtol=1e-3)
     assert abs(np.median(distance_to(box, pts_s / 0.05)) - np.median(distance_to(box, pts))) < 0.002 * SIZE
-    assert np.allclose(np.sort(pts_s[:, 2])[[300, 15000, 29700]] / 0.05, np.sort(pts[:, 2])[[300, 15000, 29700]],
-                       atol=0.01)
+    q = [1, 50, 99]
+    assert np.allclose(np.percentile(pts_s, q, axis=0) / 0.05, np.percentile(pts, q, axis=0), atol=0.01)
 
 
 def test_fuse_partial_arc_and_unknown_up():
@@ -165,9 +167,9 @@ def test_voxel_mean():
 def test_integrate_tsdf_surface(scene):
     """TSDF (VoxelBlockGrid) with Open3D's +0.5 pixel centres: surface within a fraction of a voxel."""
     D, K, R, T, box = scene
-    out = integrate_tsdf(D, K, R, T)
+    out = integrate_tsdf(D, K, R, T, cfg=TSDFConfig(voxel_size=0.008, depth_max=2.5))
     pts = out["points"]
     above = pts[pts[:, 2] > 0.02]  # the floor is in the grid too
     d = distance_to(box, above[np.abs(above).max(1) < 0.5])
-    assert len(d) > 1000 and np.median(d) < 0.002, np.median(d)  # voxel 6 mm, noise 2 mm
+    assert len(d) > 1000 and np.median(d) < 0.002, np.median(d)  # voxel 8 mm, noise 2 mm
     assert len(out["triangles"]) > 1000

@@ -157,7 +157,8 @@ class PairBatches(torch.utils.data.Dataset):
         hit = self._cache.get(key)
         if hit is None:
             (_, cam, arr), cfg = self._opened(i), self.cfg
-            r = _resize_frame(arr["images"][f], cam["K"][f], cfg.height, cfg.width, arr["D"][f], arr["D_conf"][f])
+            r = _resize_frame(arr["images"][f], cam["K"][f], cfg.height, cfg.width, arr["D"][f],
+                              arr["D_conf"][f])
             hit = {"image_u8": r["image"], "K": torch.from_numpy(r["K"]).float(),
                    "depth": torch.from_numpy(r["depth"]), "conf": torch.from_numpy(r["conf"]),
                    "R": torch.from_numpy(cam["R"][f]).float(), "T": torch.from_numpy(cam["T"][f]).float()}

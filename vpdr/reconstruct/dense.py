@@ -117,7 +117,7 @@ def patch_match_depth(model_dir, image_dir, workspace, image_names: list[str], s
         COLMAP's geometric-consistency filter kept the pixel, else 0.
 
     Raises:
-        RuntimeError from pycolmap when it has no CUDA ("requires CUDA or HIP").
+        pycolmap's ValueError "Dense stereo reconstruction requires CUDA or HIP" without CUDA.
     """
     import pycolmap
 

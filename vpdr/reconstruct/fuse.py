@@ -310,7 +310,9 @@ def fuse_pointcloud(D, D_conf, K, R, T, cfg: FuseConfig | None = None):
     Returns:
         (points (n_points, 3) float64 in the world frame and units of the poses, info dict with
         ``up`` (3,), ``centre`` (3,), ``path_radius``, ``plane`` (a, b, c, d) or None, point counts per
-        stage (``n_merged``, ``n_isolated``, ``n_inliers``), ``with_replacement`` and ``timings``).
+        stage (``n_merged``, ``n_isolated``, ``n_inliers``), ``merge_voxel`` (after adapting to the
+        data's density), ``with_replacement`` (fewer distinct points than ``n_points``) and
+        ``timings`` (seconds per stage)).
 
     Raises:
         ValueError: shapes, or no valid depth left to fuse.
@@ -319,7 +321,6 @@ def fuse_pointcloud(D, D_conf, K, R, T, cfg: FuseConfig | None = None):
     if cfg.sampling not in SAMPLINGS:
         raise ValueError(f"FuseConfig.sampling must be one of {SAMPLINGS}, got {cfg.sampling!r}")
     D, K, R, T = _check_fuse_inputs(D, D_conf, K, R, T)
-    timings = {}
     path = camera_frame_of_path(R, T)
     r = path["radius"]
     info = {"path_radius": r, "centre": path["centre"], "up": path["up"], "plane": None}
@@ -345,8 +346,9 @@ def fuse_pointcloud(D, D_conf, K, R, T, cfg: FuseConfig | None = None):
         pcd = pcd.farthest_point_down_sample(cfg.n_points)
     else:
         rng = np.random.default_rng(cfg.seed)
-        idx = rng.choice(M, cfg.n_points, replace=M < cfg.n_points)
-        pcd = pcd.select_by_index(np.sort(idx))
+        idx = np.sort(rng.choice(M, cfg.n_points, replace=M < cfg.n_points))
+        # Not select_by_index: it would drop the repeats of a with-replacement sample.
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(pcd.points)[idx]))
     timings["sample"] = time.perf_counter() - t
 
     t = time.perf_counter()

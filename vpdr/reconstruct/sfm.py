@@ -428,6 +428,12 @@ def _colmap_job(job: dict) -> None:
     ext.use_gpu = False
     ext.sift.max_num_features = cfg.max_num_features
     t = time.perf_counter()
+    # Register the images first, in order: multi-threaded extraction would number them in the order
+    # its threads finish, and the mappers' results depend on the numbering (two runs with 2 threads
+    # gave different models). Extraction then reuses the existing image ids.
+    pycolmap.Database.open(str(db)).close()  # creates the file and its tables
+    pycolmap.import_images(db, image_dir, camera_mode=pycolmap.CameraMode.SINGLE, image_names=names,
+                           options=reader)
     pycolmap.extract_features(db, image_dir, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
                               reader_options=reader, extraction_options=ext, device=pycolmap.Device.cpu)
     timings["extraction"] = time.perf_counter() - t

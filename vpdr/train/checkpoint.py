@@ -1,9 +1,18 @@
 """Checkpoints: one ``torch.save`` file of tensors and plain Python values, so it loads with
-``torch.load(weights_only=True)`` (no pickled classes, no arbitrary code on load)."""
+``torch.load(weights_only=True)`` (no pickled classes, no arbitrary code on load).
+
+Keys: ``format`` ("vpdr-checkpoint-1"), ``model`` (state dict), ``model_config``
+(:meth:`vpdr.models.ModelConfig.to_dict`), ``step``, and per producer: ``stage`` (1, 2, "vpnet",
+"berhu"), ``scale`` (the :class:`vpdr.losses.ScaleTracker` state), ``sequences`` (training sequence
+names), ``metric`` (their metric flags), ``K_train`` (median training intrinsics at the network
+input size), ``train_e_R_rel_deg``; periodic (resume) checkpoints add ``signature``, ``optimizer``,
+``scheduler``, ``window``.
+"""
 
 from __future__ import annotations
 
 import os
+import pickle
 from pathlib import Path
 
 import torch
@@ -11,6 +20,10 @@ import torch
 from vpdr.models import ModelConfig, VpDRNet
 
 FORMAT = "vpdr-checkpoint-1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, unreadable, of another format or of another network config."""
 
 
 def save_checkpoint(path, model: torch.nn.Module, model_cfg: ModelConfig, step: int, extra: dict) -> None:
@@ -24,29 +37,57 @@ def save_checkpoint(path, model: torch.nn.Module, model_cfg: ModelConfig, step: 
 
 
 def load_checkpoint(path) -> dict:
-    """Load a checkpoint dict; a clear error for a missing file or another format."""
+    """Load a checkpoint dict with ``weights_only=True``.
+
+    Raises:
+        FileNotFoundError for a missing file; :class:`CheckpointError` (a ValueError) naming the file
+        for one that is not a vpdr checkpoint.
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: checkpoint not found (train it with `snakemake ... {path}`)")
-    ck = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, AttributeError, ValueError) as e:
+        raise CheckpointError(f"{path}: not a readable vpdr checkpoint ({type(e).__name__}: "
+                              f"{str(e).splitlines()[0] if str(e) else ''})") from e
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a vpdr checkpoint (format {ck.get('format') if isinstance(ck, dict) else '?'})")
+        raise CheckpointError(f"{path}: not a vpdr checkpoint (format "
+                              f"{ck.get('format') if isinstance(ck, dict) else type(ck).__name__!r}, "
+                              f"expected {FORMAT!r})")
     return ck
 
 
 def load_model(path, expect: ModelConfig | None = None) -> tuple[VpDRNet, dict]:
-    """A trained network in eval mode, and its checkpoint dict (scale tracker, step, ...).
+    """A trained VpDR-Net in eval mode, and its checkpoint dict (scale tracker, step, ...).
 
     Args:
         expect: if given, the checkpoint's model config must equal it (a checkpoint of another
             config is refused by name rather than loaded into the wrong network).
+
+    Raises:
+        FileNotFoundError, or :class:`CheckpointError` naming the file and, for a checkpoint of
+        another config, the differing keys.
     """
     ck = load_checkpoint(path)
-    cfg = ModelConfig.from_dict(ck["model_config"])
+    if ck.get("stage") == "vpnet":
+        raise CheckpointError(f"{path}: a VPNet baseline checkpoint, not a VpDR-Net one")
+    try:
+        cfg = ModelConfig.from_dict(ck["model_config"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: checkpoint of another model config ({e})") from e
     if expect is not None and expect.to_dict() != cfg.to_dict():
-        diff = sorted(k for k, v in expect.to_dict().items() if cfg.to_dict().get(k) != v)
-        raise ValueError(f"{path}: checkpoint of another model config (differs in {', '.join(diff)})")
+        theirs = cfg.to_dict()
+        diff = sorted(k for k, v in expect.to_dict().items() if theirs.get(k) != v)
+        want = expect.to_dict()
+        raise CheckpointError(f"{path}: checkpoint of another model config (differs in "
+                              + ", ".join(f"{k}: {theirs.get(k)!r} vs expected {want[k]!r}" for k in diff)
+                              + ")")
     model = VpDRNet(cfg)
-    model.load_state_dict(ck["model"])
+    try:
+        model.load_state_dict(ck["model"])
+    except RuntimeError as e:  # weights that do not fit the network their config builds
+        raise CheckpointError(f"{path}: its weights do not match its model config "
+                              f"({str(e).splitlines()[0]})") from e
     model.eval()
     return model, ck

@@ -1,8 +1,16 @@
-"""Training options (config.yaml ``train:``); the model's are ``model:`` (vpdr.models.ModelConfig)."""
+"""Training options (config.yaml ``train:``); the model's are ``model:`` (vpdr.models.ModelConfig).
+
+``TrainConfig()`` is the toy schedule (CI: a few minutes per stage on 2 CPU cores);
+``TrainConfig.paper()`` the paper's (sec. 5 "learning details").
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+
+OPTIMIZERS = ("sgd", "adam")
+PCL_LOSSES = ("nn", "chamfer")
 
 
 @dataclass
@@ -21,6 +29,8 @@ class TrainConfig:
     plateau_window: int = 100  # steps per averaged training loss for the plateau test
     plateau_patience: int = 3  # windows without improvement before the learning rate drops tenfold
     min_lr: float = 1.0e-5  # the learning rate never drops below this
+    decay_last: float = 0.0  # the learning rate also drops tenfold for this final fraction of the
+    #   steps (0 = plateau rule only, as the paper); a short fixed budget never sees a plateau
     grad_clip: float = 10.0  # clip the gradient norm (robustness to gross SfM errors; 0 = off)
     # --- loss weights (the paper: "set empirically to achieve convergence") ---
     w_R: float = 1.0  # rotation loss L_R (or l_R)
@@ -41,11 +51,36 @@ class TrainConfig:
     checkpoint_every: int = 200  # steps between checkpoints (a killed run resumes from the last)
     log_every: int = 10  # steps between rows of the loss CSV
     num_workers: int = 0  # DataLoader worker processes (prefetching batches)
+    cache_mb: float = 256.0  # resized training frames kept in memory (per worker); 0 = none
+    monitor_frames: int = 64  # after stage 1, median e_R^rel over pairs of up to this many frames
+    #   of each training sequence is logged and saved in the checkpoint (0 = off)
 
     def __post_init__(self):
-        if self.optimizer not in ("sgd", "adam"):
-            raise ValueError(f"train.optimizer: expected 'sgd' or 'adam', got {self.optimizer!r}")
-        if self.pcl_loss not in ("nn", "chamfer"):
-            raise ValueError(f"train.pcl_loss: expected 'nn' or 'chamfer', got {self.pcl_loss!r}")
-        if self.steps < 1 or self.batch_size < 1:
-            raise ValueError("train.steps and train.batch_size must be >= 1")
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(f"train.optimizer: expected one of {OPTIMIZERS}, got {self.optimizer!r}")
+        if self.pcl_loss not in PCL_LOSSES:
+            raise ValueError(f"train.pcl_loss: expected one of {PCL_LOSSES}, got {self.pcl_loss!r}")
+        for name in ("steps", "steps_stage2", "batch_size", "plateau_window", "checkpoint_every",
+                     "log_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"train.{name}: must be >= 1, got {getattr(self, name)!r}")
+        if not 0.0 <= self.decay_last < 1.0:
+            raise ValueError(f"train.decay_last: expected [0, 1), got {self.decay_last}")
+        if self.lr <= 0:
+            raise ValueError(f"train.lr: must be > 0, got {self.lr}")
+
+    @classmethod
+    def paper(cls, **overrides) -> TrainConfig:
+        """The paper's schedule: SGD, lr 1e-2 lowered tenfold on plateaus, weight decay 5e-4.
+
+        Step counts and batch size are not stated in the paper (VPNet's batch is 128); these are
+        ours for one GPU.
+        """
+        kw = dict(steps=60_000, steps_stage2=20_000, batch_size=16, optimizer="sgd", lr=0.01, momentum=0.9,
+                  weight_decay=0.0005, plateau_window=1000, plateau_patience=3, decay_last=0.0,
+                  augment_warmup=5000, gt_points=10_000, checkpoint_every=2000, log_every=50, num_workers=4)
+        kw.update(overrides)
+        return cls(**kw)
+
+    def replace(self, **changes) -> TrainConfig:
+        return dataclasses.replace(self, **changes)

@@ -1,4 +1,22 @@
-"""Stage 1: Phi_vp and Phi_depth trained jointly on Siamese pairs (paper secs. 3.2-3.3, 4)."""
+"""Stage 1: Phi_vp and Phi_depth trained jointly on Siamese pairs (paper secs. 3.2-3.4, 4 and 5).
+
+One step (batch of B pairs, 2B images):
+
+1. after ``train.augment_warmup`` steps, the geometry-aware augmentation (sec. 4) replaces some
+   images by views warped from a perturbed camera, with the network's own depth (one extra forward
+   pass without gradients, in eval mode so batch-norm statistics are not disturbed) converted to
+   the sequence's units with the current scale lambda, or with the store's depth
+   (``augment.depth_source``);
+2. colour jitter, one forward pass of the 2B images;
+3. the Siamese viewpoint losses L_R, L_T (or l_R, l_T with ``train.prob: false``) on each pair, the
+   per-sequence scale lambda folded into a moving average, and the Laplace depth NLL on the pixels
+   with a measured depth (views warped with the network's depth carry no depth label).
+
+Cost at toy scale (measured, one thread, CPU seconds per step of 8 pairs at 60x80): forward and
+backward ~0.15 s with ``depth_channels: [16, 8]`` (0.23 s with the default [32, 16]: the full-resolution
+up-projection dominates), augmentation ~0.08 s (extra forward + warp), data ~0.05 s uncached and
+~0.001 s cached. See benchmarks/bench_train.py.
+"""
 
 from __future__ import annotations
 
@@ -11,22 +29,28 @@ import torch
 
 from vpdr.augment import AugmentConfig, augment_batch
 from vpdr.data import DataConfig, PairBatches
-from vpdr.log import progress
+from vpdr.geometry import scale_intrinsics
+from vpdr.io import open_store
 from vpdr.losses import ScaleTracker, depth_nll, viewpoint_loss
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train.checkpoint import save_checkpoint
 from vpdr.train.config import TrainConfig
-from vpdr.train.loop import (
-    LossLog,
-    Resumable,
-    colour_jitter,
-    make_optimizer,
-    make_scheduler,
-    run_signature,
-    step_generator,
-)
+from vpdr.train.loop import Resumable, colour_jitter, fit, run_signature, step_generator
+from vpdr.train.monitor import relative_rotation_errors
 
 log = logging.getLogger(__name__)
+
+
+def sequence_name(store) -> str:
+    """``<category>/<sequence>`` from a store path ``.../<category>/<sequence>.zarr`` (scale-tracker key)."""
+    store = Path(store)
+    return f"{store.parent.name}/{store.stem}"
+
+
+def data_config(model_cfg: ModelConfig, cfg: TrainConfig) -> DataConfig:
+    """The pair loader's options for a network and a training config."""
+    return DataConfig(model_cfg.height, model_cfg.width, cfg.batch_size, cfg.max_frame_gap, cfg.num_workers,
+                      cfg.cache_mb)
 
 
 def _split(x: torch.Tensor, B: int):
@@ -37,7 +61,15 @@ def _split(x: torch.Tensor, B: int):
 
 def stage1_step(model: VpDRNet, batch: dict, names: list[str], scale: ScaleTracker, cfg: TrainConfig,
                 aug_cfg: AugmentConfig, seed: int, step: int) -> tuple[torch.Tensor, dict]:
-    """Loss of one batch of pairs (augmentation included); updates the scale tracker."""
+    """Loss of one batch of pairs (augmentation included); updates the scale tracker.
+
+    Args:
+        batch: a :class:`vpdr.data.PairBatches` item (leading (B, 2) pair dimensions).
+        names: B sequence names (scale-tracker keys) of the pairs.
+
+    Returns:
+        (weighted total loss, dict of floats for the loss log).
+    """
     B = batch["image"].shape[0]
     metric = batch["metric"]
     depth_mask = None
@@ -68,30 +100,47 @@ def stage1_step(model: VpDRNet, batch: dict, names: list[str], scale: ScaleTrack
     vp = viewpoint_loss(pt, pu, R[:, 0], T[:, 0], R[:, 1], T[:, 1], metric, prob=cfg.prob)
     scale.update(names, vp["lambda"], metric)
     loss = cfg.w_R * vp["loss_R"] + cfg.w_T * vp["loss_T"]
-    stats = {"loss_R": float(vp["loss_R"]), "loss_T": float(vp["loss_T"]),
-             "e_R_rel_deg_med": float(vp["e_R_rel_deg"].median())}
+    stats = {"loss_R": vp["loss_R"].item(), "loss_T": vp["loss_T"].item(),
+             "e_R_rel_deg_med": vp["e_R_rel_deg"].median().item()}
     if model.depth is not None:
         lam = scale.get(names, metric).repeat_interleave(2)
         dl = depth_nll(out["depth"], out["sigma_depth"], batch["depth"].flatten(0, 1),
                        batch["conf"].flatten(0, 1), scale=lam,
                        mask=None if depth_mask is None else depth_mask.flatten(0, 1))
         loss = loss + cfg.w_depth * dl["loss_D"]
-        stats.update(loss_D=float(dl["loss_D"]), depth_abs_rel=float(dl["abs_rel"].nanmean()))
+        stats.update(loss_D=dl["loss_D"].item(), depth_abs_rel=dl["abs_rel"].nanmean().item())
     return loss, stats
 
 
-def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig, aug_cfg: AugmentConfig | None = None,
-                 seed: int = 0, log_csv=None, ckpt_path=None, stop_after: int | None = None) -> Path:
+def training_intrinsics(stores, height: int, width: int) -> list[list[float]]:
+    """Median intrinsics of the training frames at the network's input size, (3, 3) as lists.
+
+    Saved in the checkpoint: :func:`vpdr.predict.predict_images` assumes them for an image given
+    without intrinsics (the network learned depth at the training cameras' field of view).
+    """
+    Ks = []
+    for s in stores:
+        st = open_store(s)
+        h, w = st["images"].shape[1:3]
+        Ks.append(scale_intrinsics(st["K"][...], width / w, height / h))
+    return np.median(np.concatenate(Ks), axis=0).tolist()
+
+
+def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
+                 aug_cfg: AugmentConfig | None = None, seed: int = 0, log_csv=None, ckpt_path=None,
+                 stop_after: int | None = None) -> Path:
     """Train Phi_vp (+ Phi_depth) and write the final checkpoint to ``out_path``.
 
     Args:
         stores: Zarr stores that passed the quality gate (one per sequence).
-        out_path: final checkpoint (``torch.load(weights_only=True)``-loadable).
+        out_path: final checkpoint (``torch.load(weights_only=True)``-loadable, see
+            :mod:`vpdr.train.checkpoint` for its keys).
         model_cfg, cfg, aug_cfg: network, training and augmentation options.
         seed: all randomness (initial weights, pairs, augmentation, jitter) derives from it.
         log_csv: loss CSV path. ckpt_path: periodic checkpoint to resume from (default
-            ``<out_path>.resume.pt``). stop_after: stop (without the final checkpoint) after this
-            many steps of this call -- for tests of resuming.
+            ``<out_path stem>.resume.pt``; removed once the final checkpoint is written).
+        stop_after: stop (without the final checkpoint) after this many steps of this call -- for
+            tests of resuming.
 
     Returns:
         ``out_path``.
@@ -99,59 +148,39 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig, aug
     out_path = Path(out_path)
     aug_cfg = aug_cfg or AugmentConfig()
     stores = [Path(s) for s in stores]
-    names = [f"{s.parent.name}/{s.stem}" for s in stores]
+    names = [sequence_name(s) for s in stores]
+    if len(set(names)) != len(names):
+        raise ValueError(f"train_stage1: two stores share a <category>/<sequence> name: {names}")
     resumable = Resumable(ckpt_path or out_path.with_suffix(".resume.pt"),
                           run_signature(stores=stores, model=model_cfg, train=cfg, augment=aug_cfg, seed=seed,
                                         stage=1))
     torch.manual_seed(seed)
     model = VpDRNet(model_cfg)
     params = [p for n, p in model.named_parameters() if not n.startswith("pcl.")]
-    opt = make_optimizer(params, cfg)
-    sched = make_scheduler(opt, cfg)
     scale = ScaleTracker(cfg.scale_momentum)
-    start, window = 0, []
-    ck = resumable.load()
-    if ck is not None:
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        sched.load_state_dict(ck["scheduler"])
-        scale.load_state_dict(ck["scale"])
-        start, window = int(ck["step"]), list(ck["window"])
-    data = PairBatches(stores, DataConfig(model_cfg.height, model_cfg.width, cfg.batch_size, cfg.max_frame_gap,
-                                          cfg.num_workers), seed=seed, n_steps=cfg.steps)
-    loader = torch.utils.data.DataLoader(data, batch_size=None, sampler=range(start, cfg.steps),
-                                         num_workers=cfg.num_workers)
-    losses = LossLog(log_csv, resume_step=start)
-    model.train()
+    data = PairBatches(stores, data_config(model_cfg, cfg), seed=seed, n_steps=cfg.steps)
+
+    def step_fn(step, batch):
+        return stage1_step(model, batch, [names[i] for i in batch["seq"].tolist()], scale, cfg, aug_cfg, seed,
+                           step)
+
     t0 = time.perf_counter()
-    last = start
-    for step, batch in zip(progress(range(start, cfg.steps), desc="stage 1", initial=start, total=cfg.steps),
-                           loader, strict=False):
-        if stop_after is not None and step - start >= stop_after:
-            break
-        seq_names = [names[i] for i in batch["seq"].tolist()]
-        loss, stats = stage1_step(model, batch, seq_names, scale, cfg, aug_cfg, seed, step)
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"stage 1: non-finite loss at step {step} ({stats}); lower train.lr")
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        if cfg.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
-        opt.step()
-        window.append(float(loss))
-        if len(window) == cfg.plateau_window:
-            sched.step(float(np.mean(window)))
-            window = []
-        if step % cfg.log_every == 0 or step == cfg.steps - 1:
-            losses.write({"step": step, "lr": opt.param_groups[0]["lr"], "loss": float(loss), **stats,
-                          "seconds": time.perf_counter() - t0})
-        last = step + 1
-        if last % cfg.checkpoint_every == 0 and last < cfg.steps:
-            resumable.save(model, model_cfg, last, optimizer=opt.state_dict(), scheduler=sched.state_dict(),
-                           scale=scale.state_dict(), window=window)
+    last = fit(desc="stage 1", model=model, params=params, data=data, n_steps=cfg.steps, step_fn=step_fn,
+               cfg=cfg, resumable=resumable, log_csv=log_csv, stateful={"scale": scale},
+               stop_after=stop_after)
     if last < cfg.steps:
         return out_path  # stopped early on purpose (stop_after): no final checkpoint
-    save_checkpoint(out_path, model, model_cfg, last, {"scale": scale.state_dict(), "stage": 1,
-                                                       "sequences": names})
+    model.eval()
+    e_R = {n: float(np.median(relative_rotation_errors(model, s, cfg.monitor_frames)))
+           for n, s in zip(names, stores, strict=True)} if cfg.monitor_frames else {}
+    if e_R:
+        log.info("stage 1: median e_R^rel on the training sequences %s",
+                 {k: round(v, 1) for k, v in e_R.items()})
+    save_checkpoint(out_path, model, model_cfg, last, {
+        "stage": 1, "scale": scale.state_dict(), "sequences": names,
+        "metric": [bool(m) for m in data.metric], "K_train": training_intrinsics(stores, model_cfg.height,
+                                                                                  model_cfg.width),
+        "train_e_R_rel_deg": e_R, "seconds": time.perf_counter() - t0})
+    resumable.remove()
     log.info("stage 1 done: %d steps in %.0f s", cfg.steps, time.perf_counter() - t0)
     return out_path

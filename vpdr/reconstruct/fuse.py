@@ -81,11 +81,13 @@ class FuseConfig:
     sampling: str = "voxel_random"
     """``voxel_random``: uniform choice among the voxel-merged points (density is already even);
     ``fps``: Open3D farthest-point sampling (seconds to tens of seconds for 3e4 points)."""
-    laplacian_iterations: int = 5
-    """Passes of ``PointCloud.smooth_laplacian`` (0 = no smoothing)."""
+    laplacian_iterations: int = 3
+    """Passes of ``PointCloud.smooth_laplacian`` (0 = no smoothing). Synthetic chair, fraction of the
+    object size (accuracy / completeness medians): none 0.16% / 0.34%, 3 passes of 10 neighbours
+    0.08% / 0.44%, 5 passes of 20 neighbours 0.09% / 0.63% (thin parts shrink)."""
     laplacian_lambda: float = 0.5
     """Step of each Laplacian pass."""
-    laplacian_knn: int = 20
+    laplacian_knn: int = 10
     """Neighbours of the Laplacian."""
     seed: int = 0
     """Seed of the random sampling."""

@@ -94,6 +94,13 @@ class RGBDConfig:
     """ICP iterations per pyramid level (finest first, Open3D's order)."""
     predict_motion: bool = True
     """Start each registration from a constant-velocity prediction (else from the previous pose)."""
+    f2m_double_raycast: bool = False
+    """Ray-cast the model twice per frame: Open3D's first ray-cast after the view needs more range
+    fragments than allocated ("Could not generate full range map") leaves block-shaped holes."""
+    f2m_odometry_init: bool = False
+    """Frame-to-model: start ICP from hybrid odometry against the last tracked frame (large steps:
+    ICP's projective association needs the surfaces within ``icp_distance``); else from the
+    constant-velocity prediction."""
     # --- hybrid odometry ---
     odometry_iterations: tuple[int, ...] = (20, 10, 5)
     """Hybrid odometry iterations per pyramid level (finest first, Open3D's order)."""
@@ -341,8 +348,9 @@ class _FrameToModel:
         """
         cfg = self.cfg
         self.model.update_frame_pose(i, o3c.Tensor(P_pred))
-        self.model.synthesize_model_frame(self.ray, 1.0, cfg.depth_min, cfg.depth_max,
-                                          cfg.trunc_voxel_multiplier, False)
+        for _ in range(2 if cfg.f2m_double_raycast else 1):
+            self.model.synthesize_model_frame(self.ray, 1.0, cfg.depth_min, cfg.depth_max,
+                                              cfg.trunc_voxel_multiplier, False)
         self._set_input(i)
         try:
             r = self.model.track_frame_to_model(self.input, self.ray, 1.0, cfg.depth_max, cfg.icp_distance,
@@ -469,7 +477,7 @@ class _Bookkeeping:
 def _track_frame_to_model(colors, depths, K, cfg, dev, name, book):
     N = len(depths)
     f2m = _FrameToModel(colors, depths, K, cfg, dev)
-    odo = _HybridOdometry(colors, depths, K, cfg, dev) if cfg.fallback else None
+    odo = _HybridOdometry(colors, depths, K, cfg, dev) if (cfg.fallback or cfg.f2m_odometry_init) else None
     f2m.integrate(0, book.P[0])
     last_good = 0
     t0 = time.perf_counter()
@@ -483,13 +491,19 @@ def _track_frame_to_model(colors, depths, K, cfg, dev, name, book):
             P_pred = _velocity_prediction(book.P, i)
         else:
             P_pred = book.P[last_good]
+        if cfg.f2m_odometry_init:
+            try:
+                T, _, _ = odo.register(i, last_good, np.linalg.inv(book.P[last_good]) @ P_pred)
+                P_pred = book.P[last_good] @ T
+            except _TrackingFailure:
+                pass  # keep the velocity prediction
         try:
             P_i, fit, rmse = f2m.register(i, P_pred)
             book.success(i, P_i, fit, rmse, "frame_to_model")
         except _TrackingFailure as e:
             why = str(e)
             try:  # fall back to colour+depth odometry against the last good frame
-                if odo is None:
+                if not cfg.fallback:
                     raise
                 T, fit, rmse = odo.register(i, last_good, np.linalg.inv(book.P[last_good]) @ P_pred)
                 book.success(i, book.P[last_good] @ T, fit, rmse, "hybrid")

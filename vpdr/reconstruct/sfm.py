@@ -80,12 +80,14 @@ class SfMConfig:
     ignore_two_view_tracks: bool = False
     # Two-view verification: minimum inliers for an image pair to count.
     min_num_inliers: int = 15
-    # Reproducibility: COLMAP's PRNG seed and its thread count (reaches every num_threads).
+    # Reproducibility: COLMAP's PRNG seed, and its thread count (the rule's `threads:`), which
+    # reaches the num_threads of SIFT extraction, matching and the incremental mapper.
     seed: int = 0
     threads: int = 1
     # Run the global mapper single-threaded even when threads > 1: its multi-threaded solvers sum
-    # in a varying order (poses differed by 1e-15 between two runs with 2 threads on templeSR);
-    # feature extraction, matching and the incremental mapper gave identical results with 2.
+    # in a varying order (poses differed by 1e-15 between two runs with 2 threads on templeSR).
+    # Extraction, matching and the incremental mapper are bit-identical with 2 threads (images are
+    # registered in the database in name order before the threaded extraction).
     deterministic_mapping: bool = True
     # Child-process wall-clock limit.
     timeout_s: float = 3600.0

@@ -47,6 +47,8 @@ class TrainConfig:
     colour_jitter: float = 0.1  # brightness/contrast jitter amplitude (0 = off)
     # --- stage 2 ---
     gt_points: int = 2048  # GT cloud points per training sample in l_pcl
+    optimizer_stage2: str | None = None  # stage-2 optimizer (None = ``optimizer``)
+    lr_stage2: float | None = None  # stage-2 initial learning rate (None = ``lr``)
     # --- bookkeeping ---
     checkpoint_every: int = 200  # steps between checkpoints (a killed run resumes from the last)
     log_every: int = 10  # steps between rows of the loss CSV
@@ -58,6 +60,11 @@ class TrainConfig:
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"train.optimizer: expected one of {OPTIMIZERS}, got {self.optimizer!r}")
+        if self.optimizer_stage2 is not None and self.optimizer_stage2 not in OPTIMIZERS:
+            raise ValueError(f"train.optimizer_stage2: expected one of {OPTIMIZERS} or null, "
+                             f"got {self.optimizer_stage2!r}")
+        if self.lr_stage2 is not None and self.lr_stage2 <= 0:
+            raise ValueError(f"train.lr_stage2: must be > 0, got {self.lr_stage2}")
         if self.pcl_loss not in PCL_LOSSES:
             raise ValueError(f"train.pcl_loss: expected one of {PCL_LOSSES}, got {self.pcl_loss!r}")
         for name in ("steps", "steps_stage2", "batch_size", "plateau_window", "checkpoint_every",
@@ -84,3 +91,7 @@ class TrainConfig:
 
     def replace(self, **changes) -> TrainConfig:
         return dataclasses.replace(self, **changes)
+
+    def for_stage2(self) -> TrainConfig:
+        """This config with stage 2's optimizer and learning rate in ``optimizer`` and ``lr``."""
+        return self.replace(optimizer=self.optimizer_stage2 or self.optimizer, lr=self.lr_stage2 or self.lr)

@@ -1,0 +1,73 @@
+"""Toy training data and one shared stage-1 / stage-2 training run for the tests of vpdr.train.
+
+The store is a real synthetic walk-around (vpdr.synth) rendered directly at the network's input
+size and written as an oracle store (ground truth in a random per-sequence gauge with an SfM-like
+scale), so no test waits for 240x320 rendering. Its GT cloud is the instance's surface samples
+moved into the store's gauge (y = lambda R_h^T (x - t_h)).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import pytest
+import torch
+
+from vpdr.augment import AugmentConfig
+from vpdr.io import open_store
+from vpdr.io import sequence as seqio
+from vpdr.models import ModelConfig
+from vpdr.synth import SynthConfig, generate_sequence, write_oracle_store
+from vpdr.train import TrainConfig, train_stage1, train_stage2
+
+# The network and schedule of the shared run: the toy recommendation (config.yaml model:/train:)
+# at 60x80 frames, with a shorter schedule (one 24-frame sequence is learnt faster than three).
+TOY_MODEL = dict(depth_channels=(16, 8))
+STAGE1 = dict(steps=300, batch_size=8, optimizer="sgd", lr=0.01, decay_last=0.2, augment_warmup=150,
+              checkpoint_every=100, log_every=5)
+STAGE2 = dict(steps_stage2=80, lr_stage2=0.001, optimizer_stage2="adam", gt_points=1024)
+
+
+def make_toy_store(root: Path, category: str = "car", index: int = 0, frames: int = 24, height: int = 60,
+                   width: int = 80, seed: int = 0) -> tuple[Path, Path]:
+    """Render one sequence and write its oracle store and GT cloud (store gauge). Returns (store, cloud)."""
+    cfg = SynthConfig(height=height, width=width, n_frames=(frames, frames), max_step_deg=0.0, gt_points=4000)
+    seq, gt = root / category / "sequences" / f"seq{index:03d}", root / category / "ground_truth" / f"seq{index:03d}"
+    generate_sequence(category, index, seq, gt, cfg, seed=seed)
+    store = write_oracle_store(seq, gt, root / "stores" / category / f"seq{index:03d}.zarr", category=category,
+                               sequence=f"seq{index:03d}", modality="rgb" if category == "car" else "rgbd",
+                               seed=seed)
+    g = open_store(store).attrs["quality"]["oracle_gauge"]
+    x = np.asarray(o3d.io.read_point_cloud(str(gt / seqio.POINTS)).points)
+    y = g["lambda"] * (x - np.asarray(g["t_h"])) @ np.asarray(g["R_h"])  # lambda R_h^T (x - t_h), row form
+    cloud = root / "clouds" / category / f"seq{index:03d}.ply"
+    cloud.parent.mkdir(parents=True, exist_ok=True)
+    o3d.io.write_point_cloud(str(cloud), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(y)))
+    return store, cloud
+
+
+@pytest.fixture(scope="session")
+def toy_data(tmp_path_factory):
+    """(store, cloud) of one 24-frame car sequence at 60x80."""
+    return make_toy_store(tmp_path_factory.mktemp("toy"))
+
+
+@pytest.fixture(scope="session")
+def trained(tmp_path_factory, toy_data):
+    """The shared run: stage 1 then stage 2 on the toy store (~1.5 min on 2 cores).
+
+    Returns a dict: store, cloud, model_cfg, cfg, aug_cfg, stage1, stage2 (checkpoint paths), log1,
+    log2 (loss CSVs).
+    """
+    store, cloud = toy_data
+    out = tmp_path_factory.mktemp("run")
+    model_cfg = ModelConfig(**TOY_MODEL)
+    cfg = TrainConfig(**STAGE1, **STAGE2)
+    aug_cfg = AugmentConfig()
+    torch.set_num_threads(2)
+    s1 = train_stage1([store], out / "stage1.pt", model_cfg, cfg, aug_cfg, seed=0, log_csv=out / "stage1.csv")
+    s2 = train_stage2([store], [cloud], s1, out / "stage2.pt", cfg, seed=0, log_csv=out / "stage2.csv")
+    return {"store": store, "cloud": cloud, "model_cfg": model_cfg, "cfg": cfg, "aug_cfg": aug_cfg, "stage1": s1,
+            "stage2": s2, "log1": out / "stage1.csv", "log2": out / "stage2.csv", "dir": out}

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from vpdr.geometry.camera import intrinsics_matrix, scale_intrinsics
-from vpdr.io.sequence import frame_name, list_frames, read_rgb, write_intrinsics, write_rgb
+from vpdr.io.sequence import DISTORTION_KEYS, frame_name, list_frames, read_rgb, write_intrinsics, write_rgb
 from vpdr.log import progress
 
 log = logging.getLogger(__name__)
@@ -133,6 +133,22 @@ def _intrinsics_K(intrinsics: dict, src_hw: tuple[int, int]) -> tuple[np.ndarray
     return K, hw
 
 
+def undistortion(K: np.ndarray, distortion: dict | None, hw: tuple[int, int]):
+    """OpenCV undistortion of frames of size ``hw`` = (H, W) with (k1, k2, p1, p2) ``distortion``.
+
+    Returns:
+        (maps, K_new): ``maps`` for ``cv2.remap`` (None when there is no distortion) and the
+        (3, 3) pinhole K of the undistorted frames (alpha = 0: only valid pixels, no black border).
+    """
+    d = np.array([float((distortion or {}).get(k, 0.0)) for k in DISTORTION_KEYS])
+    if not np.any(d):
+        return None, np.asarray(K, np.float64)
+    size = (int(hw[1]), int(hw[0]))
+    K_new, _ = cv2.getOptimalNewCameraMatrix(K, d, size, 0.0, size)
+    maps = cv2.initUndistortRectifyMap(K, d, None, K_new, size, cv2.CV_32FC1)
+    return maps, K_new
+
+
 def select_frames(sharp: np.ndarray, stride: int, window: int | None, select_sharpest: bool) -> np.ndarray:
     """Indices of the kept source frames: one per window of ``stride`` frames.
 
@@ -168,6 +184,9 @@ def extract_frames(source, out_dir, intrinsics: dict | None = None, cfg: FramesC
         index_path: Parquet frame index to write (default ``out_dir/../frames.parquet``).
         intrinsics_path: if given and ``intrinsics`` is known, write the scaled intrinsics there
             (``intrinsics.json`` format).
+
+    With ``"model": "OPENCV"`` intrinsics the frames are undistorted (OpenCV, alpha = 0) before they
+    are resized and written, and the written / returned K is the undistorted pinhole camera.
 
     Returns:
         DataFrame, one row per source frame: ``source_frame`` (int), ``sharpness`` (float),
@@ -216,6 +235,19 @@ def extract_frames(source, out_dir, intrinsics: dict | None = None, cfg: FramesC
     out_index = np.full(n, -1, dtype=np.int64)
     out_index[keep] = np.arange(len(keep))
 
+    # undistortion (intrinsics with OpenCV distortion): the stored frames are pinhole images
+    maps, K_src = None, None
+    if intrinsics is not None:
+        K, k_hw = _intrinsics_K(intrinsics, src_hw)
+        if abs(k_hw[1] / k_hw[0] - src_hw[1] / src_hw[0]) > 0.01:
+            raise ValueError(f"intrinsics: they describe a {k_hw[1]}x{k_hw[0]} image but {source} is "
+                             f"{src_hw[1]}x{src_hw[0]} (another aspect ratio); fix width/height in "
+                             "intrinsics.json")
+        # distortion coefficients act on normalised coordinates: unchanged by the resize
+        K_src = scale_intrinsics(K, src_hw[1] / k_hw[1], src_hw[0] / k_hw[0])
+        if intrinsics.get("model", "PINHOLE") == "OPENCV":
+            maps, K_src = undistortion(K_src, intrinsics.get("distortion"), src_hw)
+
     # pass 2: write the kept frames (decoding again keeps memory at one frame)
     out_dir.mkdir(parents=True, exist_ok=True)
     for old in out_dir.glob("*.png"):
@@ -223,6 +255,8 @@ def extract_frames(source, out_dir, intrinsics: dict | None = None, cfg: FramesC
     written = 0
     for i, img in enumerate(_frames(kind, source, files)):
         if out_index[i] >= 0:
+            if maps is not None:
+                img = cv2.remap(img, maps[0], maps[1], cv2.INTER_LINEAR)
             write_rgb(out_dir / frame_name(int(out_index[i])), _resize(img, work_hw))
             written += 1
     if written != len(keep):
@@ -238,17 +272,12 @@ def extract_frames(source, out_dir, intrinsics: dict | None = None, cfg: FramesC
     df.attrs.update({"width": int(work_hw[1]), "height": int(work_hw[0]), "source_width": int(src_hw[1]),
                      "source_height": int(src_hw[0]), "stride": int(stride), "source": str(source)})
     if intrinsics is not None:
-        K, k_hw = _intrinsics_K(intrinsics, src_hw)
-        if abs(k_hw[1] / k_hw[0] - src_hw[1] / src_hw[0]) > 0.01:
-            raise ValueError(f"intrinsics: they describe a {k_hw[1]}x{k_hw[0]} image but {source} is "
-                             f"{src_hw[1]}x{src_hw[0]} (another aspect ratio); fix width/height in "
-                             "intrinsics.json")
-        K_work = scale_intrinsics(K, work_hw[1] / k_hw[1], work_hw[0] / k_hw[0])
+        K_work = scale_intrinsics(K_src, work_hw[1] / src_hw[1], work_hw[0] / src_hw[0])
         df.attrs["K"] = K_work.tolist()
+        df.attrs["undistorted"] = maps is not None
         if intrinsics_path is not None:
-            write_intrinsics(intrinsics_path, K_work, work_hw[1], work_hw[0],
-                             distortion=intrinsics.get("distortion") if intrinsics.get("model") == "OPENCV"
-                             else None)
+            # the written frames are undistorted: their camera is a plain pinhole
+            write_intrinsics(intrinsics_path, K_work, work_hw[1], work_hw[0])
     index_path = Path(index_path) if index_path is not None else out_dir.parent / "frames.parquet"
     index_path.parent.mkdir(parents=True, exist_ok=True)
     df.to_parquet(index_path, index=False)

@@ -8,7 +8,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from vpdr.geometry import invert_pose, look_at
+from vpdr.geometry import invert_pose, look_at, so3_log
 from vpdr.io import sequence as seqio
 from vpdr.reconstruct.fuse import fuse_pointcloud
 from vpdr.reconstruct.rgbd import RGBDConfig, check_rgbd_inputs, pose_errors, track_rgbd
@@ -94,6 +94,20 @@ def test_chair_fused_cloud_accuracy(chair):
     assert np.median(dist) < 0.02 * size, (np.median(dist), size)
     # The estimated up direction is the canonical z (the GT frame is z-up).
     assert (e["R_a"] @ info["up"])[2] > np.cos(np.radians(3))
+
+
+def test_loop_closure_on_a_return_path(chair):
+    """Out and back (frames 0..11, then 11..0): the return keyframes close loops with the outgoing ones."""
+    idx = np.r_[np.arange(12), np.arange(11, -1, -1)]
+    colors, depths = chair["colors"][idx], chair["depths"][idx]
+    res = track_rgbd(colors, depths, chair["K"], RGBDConfig(keyframe_angle_deg=4.0), name="return")
+    assert res.status == "ok" and res.tracked.all()
+    assert len(res.loop_closures) >= 1 and all(b - a >= 3 for a, b in res.loop_closures)
+    assert "pose_graph" in res.timings
+    e = pose_errors(res.R, res.T, chair["R"][idx], chair["T"][idx])
+    assert e["rot_med_deg"] < 2.0 and e["centre_med"] < 0.03 * chair["meta"]["path_radius"]
+    # The same views at both ends of the path get the same pose.
+    assert np.degrees(np.linalg.norm(so3_log(res.R[0] @ res.R[-1].T))) < 1.0
 
 
 def test_tracking_failure_is_stated_not_raised(chair):

@@ -27,6 +27,16 @@ from vpdr.geometry.camera import (
     project,
     scale_intrinsics,
 )
+from vpdr.geometry.conventions import (
+    c2w_to_w2c,
+    colmap_qvec_to_rotation,
+    middlebury_par_to_w2c,
+    opengl_c2w_to_w2c,
+    rotation_to_colmap_qvec,
+    w2c_to_c2w,
+    w2c_to_middlebury_par,
+    w2c_to_opengl_c2w,
+)
 from vpdr.geometry.rotation import (
     geodesic_angle,
     random_rotation,
@@ -44,6 +54,14 @@ from vpdr.geometry.transform import (
 )
 
 __all__ = [
+    "c2w_to_w2c",
+    "colmap_qvec_to_rotation",
+    "middlebury_par_to_w2c",
+    "opengl_c2w_to_w2c",
+    "rotation_to_colmap_qvec",
+    "w2c_to_c2w",
+    "w2c_to_middlebury_par",
+    "w2c_to_opengl_c2w",
     "align_poses_sim3",
     "camera_centre",
     "colmap_to_opencv_intrinsics",

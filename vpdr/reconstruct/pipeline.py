@@ -28,6 +28,33 @@ log = logging.getLogger(__name__)
 IMAGES = "images"
 INDEX = "frames.parquet"
 INTRINSICS = "intrinsics.json"
+FAILURE = "failure.json"
+
+
+def record_failure(out_dir, reason: str) -> None:
+    """Mark a stage's output folder as failed with a reason (read by the next stage).
+
+    Bad input of one sequence must not take the workflow down: the failure travels down the DAG
+    to the quality report, where the sequence is excluded with this reason.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / FAILURE).write_text(json.dumps({"reason": reason}) + "\n")
+    log.error("%s", reason)
+
+
+def read_failure(folder) -> str | None:
+    f = Path(folder) / FAILURE
+    return json.loads(f.read_text())["reason"] if f.exists() else None
+
+
+def failed_store(store_path, category: str, sequence: str, modality: str, reason: str) -> dict:
+    """An empty store whose quality attributes carry the failure (the DAG stays whole)."""
+    source, units = ("colmap", "sfm-units") if modality == "rgb" else ("kinectfusion", "metres")
+    q = {"method": source, "n_input_frames": 0, "n_registered": 0, "registered_fraction": 0.0,
+         "failure": reason}
+    _failed_store(store_path, category, sequence, source, units, 1, 1, q)
+    return q
 
 
 def extract_sequence_frames(seq_dir, modality: str, out_dir, cfg: FramesConfig) -> pd.DataFrame:

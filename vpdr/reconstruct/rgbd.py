@@ -1,6 +1,8 @@
 """RGBD camera tracking (KinectFusion-style) with Open3D's tensor API, on device ``CPU:0``.
 
-Two trackers, chosen by :attr:`RGBDConfig.method`:
+Two trackers, chosen by :attr:`RGBDConfig.method` (default ``"hybrid"``: it meets the targets on
+both the real 7-Scenes RedKitchen frames and the synthetic chairs; frame-to-model meets them on
+7-Scenes only; benchmarks/bench_rgbd.py measures both):
 
 - ``"frame_to_model"``: each frame is registered (PointToPlane ICP) to a ray-cast of a TSDF
   ``VoxelBlockGrid`` that fuses all frames so far (``open3d.t.pipelines.slam.Model``), as in
@@ -207,14 +209,16 @@ def check_rgbd_inputs(colors, depths, K, cfg: RGBDConfig, name: str = "sequence"
     if cfg.method not in METHODS:
         raise ValueError(f"RGBDConfig.method must be one of {METHODS}, got {cfg.method!r}")
     depths = np.nan_to_num(depths.astype(np.float32, copy=False), nan=0.0, posinf=0.0, neginf=0.0)
-    valid = depths > 0
+    depths[depths < 0] = 0.0
+    sub = depths[:, ::4, ::4]  # the unit check needs no more than every 16th pixel
+    valid = sub > 0
     frac = float(valid.mean())
     if frac < cfg.min_valid_fraction:
         raise ValueError(
             f"{name}: depth is all zero (or {100 * frac:.3f}% valid pixels): no depth measurements; check "
             "that depth/ holds uint16 PNGs in millimetres (0 = no measurement) matching the RGB frames"
         )
-    med = float(np.median(depths[valid]))
+    med = float(np.median(sub[valid]))
     lo, hi = cfg.plausible_median_depth
     if med < lo:
         raise ValueError(

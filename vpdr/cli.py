@@ -10,15 +10,20 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from pathlib import Path
 
-import numpy as np
-import yaml
+# Before torch loads OpenMP: idle OpenMP threads sleep instead of spinning. On a shared machine
+# (more runnable processes than cores) spinning threads made a 2-thread forward/backward 10x
+# slower than a 1-thread one (measured: 5.3 s vs 0.48 s at load ~10 on 2 cores; 0.64 s passive).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from vpdr.config import from_dict
-from vpdr.log import setup_logging
-from vpdr.models import ModelConfig
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+from vpdr.config import from_dict  # noqa: E402
+from vpdr.log import setup_logging  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +32,9 @@ class UsageError(Exception):
     """An error in the command's inputs: reported in one line, exit status 2."""
 
 
-def _model_config_from_yaml(path) -> ModelConfig:
+def _model_config_from_yaml(path):
+    from vpdr.models import ModelConfig
+
     path = Path(path)
     if not path.exists():
         raise UsageError(f"{path}: config file not found")
@@ -73,7 +80,8 @@ def _intrinsics(args, images) -> np.ndarray | None:
                                  f"{intr['width']}x{intr['height']}")
         return np.stack([intr["K"]] * len(images))
     if args.focal is not None:
-        return np.stack([intrinsics_matrix(args.focal, args.focal, (im.shape[1] - 1) / 2, (im.shape[0] - 1) / 2)
+        f = args.focal
+        return np.stack([intrinsics_matrix(f, f, (im.shape[1] - 1) / 2, (im.shape[0] - 1) / 2)
                          for im in images])
     return None
 
@@ -121,7 +129,8 @@ def _units(ck) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="vpdr", description="VpDR-Net: learning 3D object categories from videos")
+    parser = argparse.ArgumentParser(prog="vpdr",
+                                     description="VpDR-Net: learning 3D object categories from videos")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("predict", help="viewpoint, depth and point cloud from single images",
                        description="Predict, per image, the viewpoint (<stem>_viewpoint.json), depth and its "
@@ -148,16 +157,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Entry point of the ``vpdr`` script; returns the exit status (0 ok, 2 bad inputs)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    setup_logging(level=logging.WARNING if getattr(args, "quiet", False) else logging.INFO)
     if getattr(args, "intrinsics", None) is not None and getattr(args, "focal", None) is not None:
         parser.error("give --intrinsics or --focal, not both")
+    root = logging.getLogger()
+    handlers, level = root.handlers[:], root.level  # restored on return: main() may run in-process
+    setup_logging(level=logging.WARNING if getattr(args, "quiet", False) else logging.INFO)
     try:
         return args.func(args)
     except UsageError as e:
         print(f"vpdr {args.command}: error: {e}", file=sys.stderr)
         return 2
+    finally:
+        root.handlers[:] = handlers
+        root.setLevel(level)
 
 
 if __name__ == "__main__":

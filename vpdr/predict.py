@@ -59,7 +59,8 @@ def _check_images(images) -> list[np.ndarray]:
     for i, im in enumerate(images):
         im = np.asarray(im)
         if im.ndim != 3 or im.shape[-1] != 3 or im.dtype != np.uint8:
-            raise ValueError(f"predict_images: image {i}: expected (H, W, 3) uint8, got {im.shape} {im.dtype}")
+            raise ValueError(f"predict_images: image {i}: expected (H, W, 3) uint8, "
+                             f"got {im.shape} {im.dtype}")
         out.append(im)
     return out
 
@@ -113,7 +114,8 @@ def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n
     for i, im in enumerate(images):
         H, W = im.shape[:2]
         if abs((H / W) / (h / w) - 1) > 0.02:
-            log.warning("image %d: aspect %dx%d differs from the network's %dx%d; it is stretched", i, W, H, w, h)
+            log.warning("image %d: aspect %dx%d differs from the network's %dx%d; it is stretched",
+                        i, W, H, w, h)
         if K is None:  # K_default is at the network resolution: express it at the image's
             Ki = scale_intrinsics(K_default, W / w, H / h)
         else:
@@ -194,7 +196,8 @@ def write_prediction(pred: dict, out_dir, stem: str, fuse: bool = False, clouds:
     written = []
     vp = {"R": np.asarray(pred["R"], float).tolist(), "T": np.asarray(pred["T"], float).tolist(),
           "sigma_R": float(pred["sigma_R"]), "sigma_T": float(pred["sigma_T"]),
-          "frame": "global (world-to-camera: p_cam = R p + T)", "K_net": np.asarray(pred["K_net"], float).tolist(),
+          "frame": "global (world-to-camera: p_cam = R p + T)",
+          "K_net": np.asarray(pred["K_net"], float).tolist(),
           "image_size": [int(v) for v in pred["image_size"]], "depth_png_scale": DEPTH_PNG_SCALE,
           "meta": meta or {}}
     if "depth" in pred:

@@ -34,15 +34,15 @@ def make_toy_store(root: Path, category: str = "car", index: int = 0, frames: in
                    width: int = 80, seed: int = 0) -> tuple[Path, Path]:
     """Render one sequence and write its oracle store and GT cloud (store gauge). Returns (store, cloud)."""
     cfg = SynthConfig(height=height, width=width, n_frames=(frames, frames), max_step_deg=0.0, gt_points=4000)
-    seq, gt = root / category / "sequences" / f"seq{index:03d}", root / category / "ground_truth" / f"seq{index:03d}"
+    name = f"seq{index:03d}"
+    seq, gt = root / category / "sequences" / name, root / category / "ground_truth" / name
     generate_sequence(category, index, seq, gt, cfg, seed=seed)
-    store = write_oracle_store(seq, gt, root / "stores" / category / f"seq{index:03d}.zarr", category=category,
-                               sequence=f"seq{index:03d}", modality="rgb" if category == "car" else "rgbd",
-                               seed=seed)
+    store = write_oracle_store(seq, gt, root / "stores" / category / f"{name}.zarr", category=category,
+                               sequence=name, modality="rgb" if category == "car" else "rgbd", seed=seed)
     g = open_store(store).attrs["quality"]["oracle_gauge"]
     x = np.asarray(o3d.io.read_point_cloud(str(gt / seqio.POINTS)).points)
     y = g["lambda"] * (x - np.asarray(g["t_h"])) @ np.asarray(g["R_h"])  # lambda R_h^T (x - t_h), row form
-    cloud = root / "clouds" / category / f"seq{index:03d}.ply"
+    cloud = root / "clouds" / category / f"{name}.ply"
     cloud.parent.mkdir(parents=True, exist_ok=True)
     o3d.io.write_point_cloud(str(cloud), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(y)))
     return store, cloud
@@ -69,5 +69,5 @@ def trained(tmp_path_factory, toy_data):
     torch.set_num_threads(2)
     s1 = train_stage1([store], out / "stage1.pt", model_cfg, cfg, aug_cfg, seed=0, log_csv=out / "stage1.csv")
     s2 = train_stage2([store], [cloud], s1, out / "stage2.pt", cfg, seed=0, log_csv=out / "stage2.csv")
-    return {"store": store, "cloud": cloud, "model_cfg": model_cfg, "cfg": cfg, "aug_cfg": aug_cfg, "stage1": s1,
-            "stage2": s2, "log1": out / "stage1.csv", "log2": out / "stage2.csv", "dir": out}
+    return {"store": store, "cloud": cloud, "model_cfg": model_cfg, "cfg": cfg, "aug_cfg": aug_cfg,
+            "stage1": s1, "stage2": s2, "log1": out / "stage1.csv", "log2": out / "stage2.csv", "dir": out}

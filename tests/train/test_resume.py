@@ -60,7 +60,8 @@ def _kill_after_checkpoint(args, resume_file, timeout=120):
     t0 = time.time()
     while not resume_file.exists():
         if p.poll() is not None:
-            raise AssertionError(f"training ended before its first checkpoint: {p.stderr.read().decode()[-2000:]}")
+            err = p.stderr.read().decode()[-2000:]
+            raise AssertionError(f"training ended before its first checkpoint: {err}")
         if time.time() - t0 > timeout:
             p.kill()
             raise AssertionError("no periodic checkpoint appeared")

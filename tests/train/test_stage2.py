@@ -40,10 +40,10 @@ def test_completed_cloud_is_closer_to_gt_than_the_initial_average_cloud(trained)
     scale.load_state_dict(ck1["scale"])
     gt = read_cloud(trained["cloud"])
     store = trained["store"]
-    init = average_category_cloud(model1, [store], [gt], scale, ["car/seq000"], model1.config.n_support, seed=0)
+    M = model2.config.n_support
+    init = average_category_cloud(model1, [store], [gt], scale, ["car/seq000"], M, seed=0)
     st = open_store(store)
     lam = scale.get(["car/seq000"])
-    M = model2.config.n_support
     d_init, d_done, sizes = [], [], []
     g = torch.Generator().manual_seed(0)
     for f in range(0, len(st), 3):
@@ -51,8 +51,8 @@ def test_completed_cloud_is_closer_to_gt_than_the_initial_average_cloud(trained)
         x = torch.from_numpy(fr["image"]).permute(2, 0, 1).float()[None] / 255
         with torch.no_grad():
             out = model2(x, K=torch.from_numpy(fr["K"]).float()[None], generator=g)
-        C = sequence_to_global(torch.from_numpy(gt[::4]).float()[None], torch.from_numpy(fr["R"]).float()[None],
-                               torch.from_numpy(fr["T"]).float()[None], out["R"], out["T"], lam)[0]
+        R, T = torch.from_numpy(fr["R"]).float()[None], torch.from_numpy(fr["T"]).float()[None]
+        C = sequence_to_global(torch.from_numpy(gt[::4]).float()[None], R, T, out["R"], out["T"], lam)[0]
         done = completed_cloud(out["S"][0], out["delta"][0], 0.5 / M)[0]
         sizes.append(len(done))
         d_init.append(chamfer(init, C))

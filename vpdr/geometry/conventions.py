@@ -27,8 +27,9 @@ def _as_pose(R, T):
     R = np.asarray(R, dtype=np.float64)
     T = np.asarray(T, dtype=np.float64)
     if R.shape[-2:] != (3, 3) or T.shape[-1:] != (3,) or R.shape[:-2] != T.shape[:-1]:
-        raise ValueError(f"R, T: expected (..., 3, 3) and (..., 3) with equal batch shapes, "
-                         f"got {R.shape} and {T.shape}")
+        raise ValueError(
+            f"R, T: expected (..., 3, 3) and (..., 3) with equal batch shapes, got {R.shape} and {T.shape}"
+        )
     return R, T
 
 

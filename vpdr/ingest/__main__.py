@@ -20,8 +20,9 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        summary = ingest_sequence(a.src, a.dst, a.ground_truth, layout=a.layout,
-                                  cfg=IngestConfig(depth_scale=a.depth_scale))
+        summary = ingest_sequence(
+            a.src, a.dst, a.ground_truth, layout=a.layout, cfg=IngestConfig(depth_scale=a.depth_scale)
+        )
     except (ValueError, FileNotFoundError) as e:
         logging.getLogger("vpdr.ingest").error("%s", e)
         return 2

@@ -15,7 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from vpdr.geometry.camera import colmap_to_opencv_intrinsics, intrinsics_matrix
-from vpdr.geometry.conventions import c2w_to_w2c, colmap_qvec_to_rotation, middlebury_par_to_w2c, opengl_c2w_to_w2c
+from vpdr.geometry.conventions import (
+    c2w_to_w2c,
+    colmap_qvec_to_rotation,
+    middlebury_par_to_w2c,
+    opengl_c2w_to_w2c,
+)
 
 SEVEN_SCENES_COLOR = re.compile(r"^frame-(\d+)\.color\.(png|jpg|jpeg)$", re.IGNORECASE)
 SEVEN_SCENES_INTRINSICS = "camera-intrinsics.txt"
@@ -43,8 +48,10 @@ def _check_rotation(path, R: np.ndarray, what: str) -> None:
     det = np.linalg.det(R)
     bad = np.flatnonzero((err > 1e-3) | (det < 0))
     if len(bad):
-        raise ValueError(f"{path}: {what} {int(bad[0])} is not a rotation (R R^T - I up to {err.max():.2g}, "
-                         f"det {det[bad[0]]:.3f}); is the file in another convention or transposed?")
+        raise ValueError(
+            f"{path}: {what} {int(bad[0])} is not a rotation (R R^T - I up to {err.max():.2g}, "
+            f"det {det[bad[0]]:.3f}); is the file in another convention or transposed?"
+        )
 
 
 def seven_scenes_frames(folder) -> list[tuple[int, Path]]:
@@ -58,7 +65,7 @@ def seven_scenes_frames(folder) -> list[tuple[int, Path]]:
 
 
 def read_7scenes_poses(folder) -> dict:
-    """Reference poses of a 7-Scenes / tsdf-fusion folder (``frame-XXXXXX.pose.txt`` camera-to-world).
+    """Reference poses of a 7-Scenes / tsdf-fusion folder (``frame-NNNNNN.pose.txt`` camera-to-world).
 
     Returns:
         dict names, K (N,3,3) (from ``camera-intrinsics.txt``), R, T (metres), frame_numbers (N,).
@@ -66,24 +73,35 @@ def read_7scenes_poses(folder) -> dict:
     folder = Path(folder)
     frames = seven_scenes_frames(folder)
     if not frames:
-        raise ValueError(f"{folder}: no frame-XXXXXX.color.jpg/png files (not a 7-Scenes layout)")
+        raise ValueError(f"{folder}: no frame-NNNNNN.color.jpg/png files (not a 7-Scenes layout)")
     K = read_matrix_txt(folder / SEVEN_SCENES_INTRINSICS, (3, 3))
     Ms = []
     for num, p in frames:
         pose = folder / f"frame-{num:06d}.pose.txt"
         if not pose.exists():
-            raise ValueError(f"{pose}: missing pose file of {p.name} (every frame needs one, or remove "
-                             "all pose files to ingest without reference poses)")
+            raise ValueError(
+                f"{pose}: missing pose file of {p.name} (every frame needs one, or remove "
+                "all pose files to ingest without reference poses)"
+            )
         Ms.append(read_matrix_txt(pose, (4, 4)))
     M = np.stack(Ms)
-    bad = np.flatnonzero(~np.all(np.isfinite(M), axis=(1, 2)) | (np.abs(M[:, 3] - [0, 0, 0, 1]).max(1) > 1e-6))
+    bad = np.flatnonzero(
+        ~np.all(np.isfinite(M), axis=(1, 2)) | (np.abs(M[:, 3] - [0, 0, 0, 1]).max(1) > 1e-6)
+    )
     if len(bad):
-        raise ValueError(f"frame-{frames[bad[0]][0]:06d}.pose.txt in {folder}: last row must be 0 0 0 1 "
-                         "(a 4x4 camera-to-world matrix)")
+        raise ValueError(
+            f"frame-{frames[bad[0]][0]:06d}.pose.txt in {folder}: last row must be 0 0 0 1 "
+            "(a 4x4 camera-to-world matrix)"
+        )
     _check_rotation(folder, M[:, :3, :3], "pose of frame")
     R, T = c2w_to_w2c(M)
-    return {"names": [p.name for _, p in frames], "K": np.repeat(K[None], len(frames), 0), "R": R, "T": T,
-            "frame_numbers": np.array([n for n, _ in frames], np.int64)}
+    return {
+        "names": [p.name for _, p in frames],
+        "K": np.repeat(K[None], len(frames), 0),
+        "R": R,
+        "T": T,
+        "frame_numbers": np.array([n for n, _ in frames], np.int64),
+    }
 
 
 def read_middlebury_par(path) -> dict:
@@ -100,15 +118,19 @@ def read_middlebury_par(path) -> dict:
         try:
             count = int(lines[0][0])
         except ValueError:
-            raise ValueError(f"{path}: first line must be the number of images, got {lines[0][0]!r}") from None
+            raise ValueError(
+                f"{path}: first line must be the number of images, got {lines[0][0]!r}"
+            ) from None
         lines = lines[1:]
         if count != len(lines):
             raise ValueError(f"{path}: first line announces {count} images but {len(lines)} lines follow")
     names, vals = [], []
     for i, parts in enumerate(lines):
         if len(parts) != 22:
-            raise ValueError(f"{path}, camera line {i + 1}: expected 22 fields (name k11..k33 r11..r33 "
-                             f"t1 t2 t3), got {len(parts)}")
+            raise ValueError(
+                f"{path}, camera line {i + 1}: expected 22 fields (name k11..k33 r11..r33 "
+                f"t1 t2 t3), got {len(parts)}"
+            )
         try:
             vals.append([float(x) for x in parts[1:]])
         except ValueError:
@@ -169,8 +191,17 @@ def read_transforms_json(path) -> dict:
     M = np.stack(Ms)
     _check_rotation(path, M[:, :3, :3], "frame (sorted by file name)")
     R, T = opengl_c2w_to_w2c(M)
-    return {"names": names, "K": np.stack(Ks), "R": R, "T": T, "width": sizes[0][0], "height": sizes[0][1],
-            "sizes": sizes, "distortion": dists[0], "camera_model": d.get("camera_model", "OPENCV")}
+    return {
+        "names": names,
+        "K": np.stack(Ks),
+        "R": R,
+        "T": T,
+        "width": sizes[0][0],
+        "height": sizes[0][1],
+        "sizes": sizes,
+        "distortion": dists[0],
+        "camera_model": d.get("camera_model", "OPENCV"),
+    }
 
 
 def read_colmap_text_model(model_dir) -> dict:
@@ -203,11 +234,18 @@ def read_colmap_text_model(model_dir) -> dict:
         if not p:
             continue
         if len(p) < 10:
-            raise ValueError(f"{model_dir / 'images.txt'}: pose line '{lines[i]}' needs IMAGE_ID QW QX QY QZ "
-                             "TX TY TZ CAMERA_ID NAME")
+            raise ValueError(
+                f"{model_dir / 'images.txt'}: pose line '{lines[i]}' needs IMAGE_ID QW QX QY QZ "
+                "TX TY TZ CAMERA_ID NAME"
+            )
         rows.append((p[9], int(p[0]), np.array(p[1:5], float), np.array(p[5:8], float), int(p[8])))
     rows.sort()
-    return {"names": [r[0] for r in rows], "image_ids": np.array([r[1] for r in rows]),
-            "R": colmap_qvec_to_rotation(np.stack([r[2] for r in rows])), "T": np.stack([r[3] for r in rows]),
-            "K": np.stack([cams[r[4]][0] for r in rows]), "width": [cams[r[4]][1] for r in rows],
-            "height": [cams[r[4]][2] for r in rows]}
+    return {
+        "names": [r[0] for r in rows],
+        "image_ids": np.array([r[1] for r in rows]),
+        "R": colmap_qvec_to_rotation(np.stack([r[2] for r in rows])),
+        "T": np.stack([r[3] for r in rows]),
+        "K": np.stack([cams[r[4]][0] for r in rows]),
+        "width": [cams[r[4]][1] for r in rows],
+        "height": [cams[r[4]][2] for r in rows],
+    }

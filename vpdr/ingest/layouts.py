@@ -7,7 +7,7 @@ Layouts (:data:`LAYOUTS`):
   ``depth/``) are this layout. Validated, and renumbered when the frames are not ``000000.png...``.
 - ``image_folder``: png/jpg frames directly in the folder (sorted by name = temporal order), with an
   optional ``intrinsics.json`` (``"model": "OPENCV"`` adds k1, k2, p1, p2).
-- ``7scenes``: 7-Scenes / tsdf-fusion (``frame-XXXXXX.color.jpg``, ``.depth.png``, ``.pose.txt``
+- ``7scenes``: 7-Scenes / tsdf-fusion (``frame-NNNNNN.color.jpg``, ``.depth.png``, ``.pose.txt``
   camera-to-world, ``camera-intrinsics.txt`` 3x3).
 - ``middlebury``: Middlebury multi-view (images + ``*_par.txt``, ``P = K [R | t]``).
 - ``nerfstudio``: a ``transforms.json`` (nerfstudio / instant-ngp) next to or above the images.
@@ -76,8 +76,9 @@ def detect_layout(folder) -> str:
     raise ValueError(
         f"{folder}: unknown capture layout. Expected one of: rgb/ (+ depth/, intrinsics.json) or video.mp4 "
         "(project / Redwood layout); png/jpg frames in the folder (+ intrinsics.json); "
-        "frame-XXXXXX.color.jpg + camera-intrinsics.txt (7-Scenes); images + *_par.txt (Middlebury); "
-        "transforms.json (nerfstudio / instant-ngp)")
+        "frame-NNNNNN.color.jpg + camera-intrinsics.txt (7-Scenes); images + *_par.txt (Middlebury); "
+        "transforms.json (nerfstudio / instant-ngp)"
+    )
 
 
 def _reset(dst: Path) -> None:
@@ -97,8 +98,10 @@ def _copy_rgb(files: list[Path], dst: Path) -> tuple[int, int]:
         if hw is None:
             hw = img.shape[:2]
         elif img.shape[:2] != hw:
-            raise ValueError(f"{f}: size {img.shape[1]}x{img.shape[0]} differs from the first frame's "
-                             f"{hw[1]}x{hw[0]}; all frames of a sequence must have one size")
+            raise ValueError(
+                f"{f}: size {img.shape[1]}x{img.shape[0]} differs from the first frame's "
+                f"{hw[1]}x{hw[0]}; all frames of a sequence must have one size"
+            )
         target = out / seqio.frame_name(i)
         if f.suffix.lower() == ".png":
             shutil.copyfile(f, target)  # already lossless: no re-encode
@@ -116,10 +119,14 @@ def _copy_depth(files: list[Path], dst: Path, cfg: IngestConfig, rgb_hw) -> None
         if raw is None:
             raise ValueError(f"{f}: unreadable depth image")
         if raw.ndim != 2 or raw.dtype != np.uint16:
-            raise ValueError(f"{f}: depth must be a single-channel 16-bit PNG, got {raw.dtype} {raw.shape} "
-                             "(an 8-bit or colour image is a visualisation, not depth)")
+            raise ValueError(
+                f"{f}: depth must be a single-channel 16-bit PNG, got {raw.dtype} {raw.shape} "
+                "(an 8-bit or colour image is a visualisation, not depth)"
+            )
         if rgb_hw is not None and raw.shape != tuple(rgb_hw):
-            log.info("%s: depth %s differs from colour %s; it is resized at reconstruction", f, raw.shape, rgb_hw)
+            log.info(
+                "%s: depth %s differs from colour %s; it is resized at reconstruction", f, raw.shape, rgb_hw
+            )
         raw = raw.copy()
         raw[raw >= cfg.depth_invalid_at] = 0
         metres = raw.astype(np.float64) / cfg.depth_scale
@@ -135,9 +142,10 @@ def _copy_depth(files: list[Path], dst: Path, cfg: IngestConfig, rgb_hw) -> None
     lo, hi = cfg.plausible_median_depth
     if not lo <= med <= hi:
         raise ValueError(
-            f"{files[0].parent}: median depth {med:.3g} m with depth_scale {cfg.depth_scale:g} units per metre "
-            f"is outside {lo}-{hi} m: depth in the wrong units? Set --depth-scale (1000 for millimetres, "
-            "5000 for TUM RGB-D, 1 for metres)")
+            f"{files[0].parent}: median depth {med:.3g} m with depth_scale {cfg.depth_scale:g} units per "
+            f"metre is outside {lo}-{hi} m: depth in the wrong units? Set --depth-scale (1000 for "
+            "millimetres, 5000 for TUM RGB-D, 1 for metres)"
+        )
 
 
 def _write_gt(gt_dir, K, R, T) -> None:
@@ -151,8 +159,9 @@ def _write_K(dst: Path, K, hw, distortion=None) -> None:
     seqio.write_intrinsics(dst / seqio.INTRINSICS, K, hw[1], hw[0], distortion=dist)
 
 
-def ingest_sequence(src, dst_seq_dir, ground_truth_dir=None, layout: str | None = None,
-                    cfg: IngestConfig | None = None) -> dict:
+def ingest_sequence(
+    src, dst_seq_dir, ground_truth_dir=None, layout: str | None = None, cfg: IngestConfig | None = None
+) -> dict:
     """Convert one capture into the project's sequence layout.
 
     Args:
@@ -186,19 +195,26 @@ def ingest_sequence(src, dst_seq_dir, ground_truth_dir=None, layout: str | None 
         depth = _images(src / seqio.DEPTH_DIR) if (src / seqio.DEPTH_DIR).is_dir() else []
         intr = seqio.read_intrinsics(src / seqio.INTRINSICS) if (src / seqio.INTRINSICS).exists() else None
         if depth and len(depth) != len(rgb):
-            raise ValueError(f"{src}: {len(rgb)} frames in rgb/ but {len(depth)} in depth/; each colour frame "
-                             "needs its depth frame (same sorted order)")
+            raise ValueError(
+                f"{src}: {len(rgb)} frames in rgb/ but {len(depth)} in depth/; each colour frame "
+                "needs its depth frame (same sorted order)"
+            )
         if depth and intr is None:
-            raise ValueError(f"{src / seqio.INTRINSICS}: RGBD sequences need their intrinsics; write "
-                             "{width, height, fx, fy, cx, cy} of the colour camera")
+            raise ValueError(
+                f"{src / seqio.INTRINSICS}: RGBD sequences need their intrinsics; write "
+                "{width, height, fx, fy, cx, cy} of the colour camera"
+            )
         if not rgb and not (src / seqio.VIDEO).is_file():
             raise ValueError(f"{src}: rgb/ holds no png/jpg frames and there is no {seqio.VIDEO}")
         numbered = all(f.name == seqio.frame_name(i) for i, f in enumerate(rgb)) and all(
-            f.name == seqio.frame_name(i) for i, f in enumerate(depth))
+            f.name == seqio.frame_name(i) for i, f in enumerate(depth)
+        )
         if same:
             if not numbered:
-                raise ValueError(f"{src}: frames must be named 000000.png, 000001.png, ... to be used in "
-                                 "place; ingest into another folder to renumber them")
+                raise ValueError(
+                    f"{src}: frames must be named 000000.png, 000001.png, ... to be used in "
+                    "place; ingest into another folder to renumber them"
+                )
         else:
             _reset(dst)
             hw = _copy_rgb(rgb, dst) if rgb else None
@@ -226,8 +242,10 @@ def ingest_sequence(src, dst_seq_dir, ground_truth_dir=None, layout: str | None 
         for num, p in frames:
             d = src / f"frame-{num:06d}.depth.png"
             if not d.exists():
-                raise ValueError(f"{d}: missing depth frame of {p.name} (7-Scenes needs frame-XXXXXX.depth.png "
-                                 "for every colour frame)")
+                raise ValueError(
+                    f"{d}: missing depth frame of {p.name} (7-Scenes needs frame-NNNNNN.depth.png "
+                    "for every colour frame)"
+                )
             depth.append(d)
         K = formats.read_matrix_txt(src / formats.SEVEN_SCENES_INTRINSICS, (3, 3))
         _reset(dst)
@@ -244,15 +262,18 @@ def ingest_sequence(src, dst_seq_dir, ground_truth_dir=None, layout: str | None 
     elif layout == "middlebury":
         pars = sorted(src.glob("*_par.txt"))
         if len(pars) != 1:
-            raise ValueError(f"{src}: found {len(pars)} *_par.txt files; keep exactly one per sequence folder")
+            raise ValueError(
+                f"{src}: found {len(pars)} *_par.txt files; keep exactly one per sequence folder"
+            )
         g = formats.read_middlebury_par(pars[0])
         files = [src / nm for nm in g["names"]]
         for f in files:
             if not f.exists():
                 raise ValueError(f"{pars[0]}: lists {f.name}, which is not in {src}")
         if np.abs(g["K"] - g["K"][0]).max() > 1e-6:
-            raise ValueError(f"{pars[0]}: the images have different intrinsics; the pipeline needs one camera "
-                             "per sequence")
+            raise ValueError(
+                f"{pars[0]}: the images have different intrinsics; the pipeline needs one camera per sequence"
+            )
         _reset(dst)
         hw = _copy_rgb(files, dst)
         _write_K(dst, g["K"][0], hw)
@@ -268,13 +289,17 @@ def ingest_sequence(src, dst_seq_dir, ground_truth_dir=None, layout: str | None 
             if not f.exists():
                 raise ValueError(f"{src / formats.TRANSFORMS}: file_path {f.relative_to(src)} does not exist")
         if np.abs(g["K"] - g["K"][0]).max() > 1e-6:
-            raise ValueError(f"{src / formats.TRANSFORMS}: frames have different intrinsics; the pipeline "
-                             "needs one camera per sequence")
+            raise ValueError(
+                f"{src / formats.TRANSFORMS}: frames have different intrinsics; the pipeline "
+                "needs one camera per sequence"
+            )
         _reset(dst)
         hw = _copy_rgb(files, dst)
         if hw != (g["height"], g["width"]):
-            raise ValueError(f"{src / formats.TRANSFORMS}: w, h = {g['width']}x{g['height']} but the images are "
-                             f"{hw[1]}x{hw[0]}; fix w/h (or the images)")
+            raise ValueError(
+                f"{src / formats.TRANSFORMS}: w, h = {g['width']}x{g['height']} but the images are "
+                f"{hw[1]}x{hw[0]}; fix w/h (or the images)"
+            )
         _write_K(dst, g["K"][0], hw, g["distortion"])
         intr = seqio.read_intrinsics(dst / seqio.INTRINSICS)
         if cfg.read_ground_truth and ground_truth_dir is not None:
@@ -283,10 +308,21 @@ def ingest_sequence(src, dst_seq_dir, ground_truth_dir=None, layout: str | None 
         n = len(files)
 
     has_depth = (dst / seqio.DEPTH_DIR).is_dir() and any((dst / seqio.DEPTH_DIR).iterdir())
-    summary = {"layout": layout, "n_frames": int(n), "has_depth": bool(has_depth),
-               "has_intrinsics": intr is not None, "model": intr["model"] if intr else None,
-               "ground_truth": str(gt) if gt else None}
-    log.info("ingested %s (%s): %d frames, depth %s, intrinsics %s, reference poses %s", src, layout, n,
-             has_depth, summary["model"], gt)
+    summary = {
+        "layout": layout,
+        "n_frames": int(n),
+        "has_depth": bool(has_depth),
+        "has_intrinsics": intr is not None,
+        "model": intr["model"] if intr else None,
+        "ground_truth": str(gt) if gt else None,
+    }
+    log.info(
+        "ingested %s (%s): %d frames, depth %s, intrinsics %s, reference poses %s",
+        src,
+        layout,
+        n,
+        has_depth,
+        summary["model"],
+        gt,
+    )
     return summary
-

@@ -18,6 +18,14 @@ Attributes: ``schema_version``, ``category``, ``sequence``, ``source`` (``colmap
 Writes are atomic: the store is written under a temporary name and renamed at the end, so a
 killed writer never leaves a store that looks complete. Readers also check that every chunk
 was written (a Zarr 3 store whose writer died opens fine and reads missing chunks as zeros).
+
+Paths may also be fsspec URLs (``file://``, ``s3://``, ``gs://``, ...; the protocol's fsspec package,
+e.g. s3fs or gcsfs, must be installed), with ``storage_options`` passed to fsspec. Object stores
+have no atomic rename, so a URL store is written in place: an old store there is deleted first,
+the ``complete`` attribute is written last, and readers refuse a store without it (plus the
+chunk-count check).
+``file://`` URLs take this fsspec path too (that is how it is tested); plain local paths keep the
+atomic rename.
 """
 
 from __future__ import annotations
@@ -115,19 +123,49 @@ def _tmp_path(path: Path) -> Path:
     return path.with_name(f".{path.name}.tmp-{os.getpid()}")
 
 
-def write_store(path, data: SequenceData) -> Path:
-    """Write ``data`` to a Zarr store at ``path`` atomically (temporary name, then rename).
+def is_url(path) -> bool:
+    """True for an fsspec URL such as ``s3://bucket/x.zarr`` or ``file:///tmp/x.zarr``."""
+    return isinstance(path, str) and "://" in path
 
-    An existing store at ``path`` is replaced.
+
+def _storage_options(url: str, storage_options: dict | None) -> dict:
+    opts = dict(storage_options or {})
+    if url.startswith("file://"):
+        opts.setdefault("auto_mkdir", True)  # the local filesystem does not create parents itself
+    return opts
+
+
+def write_store(path, data: SequenceData, storage_options: dict | None = None):
+    """Write ``data`` to a Zarr store at ``path`` (a local path or an fsspec URL).
+
+    Local paths are written atomically (temporary name, then rename). URLs are written in place
+    with the ``complete`` attribute last (see the module docstring). An existing store at
+    ``path`` is replaced. ``storage_options`` go to fsspec (URLs only), e.g. ``{"anon": False}``.
+
+    Returns:
+        The store's ``Path`` (local) or the URL string.
     """
     data.validate()
+    if is_url(path):
+        opts = _storage_options(path, storage_options)
+        # mode="w" deletes what was there, so an old `complete` flag cannot survive a failed rewrite.
+        root = zarr.open_group(path, mode="w", zarr_format=3, storage_options=opts)
+        _write_group(root, data)
+        return path
     path = Path(path)
     tmp = _tmp_path(path)
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.parent.mkdir(parents=True, exist_ok=True)
+    _write_group(zarr.open_group(str(tmp), mode="w", zarr_format=3), data)
+    if path.exists():
+        shutil.rmtree(path)  # os.replace cannot replace a non-empty directory
+    os.replace(tmp, path)
+    return path
+
+
+def _write_group(root: zarr.Group, data: SequenceData) -> None:
     N, H, W = data.images.shape[:3]
-    root = zarr.open_group(str(tmp), mode="w", zarr_format=3)
     specs = dict(_ARRAYS)
     if data.masks is not None:
         specs.update(_OPTIONAL)
@@ -152,10 +190,6 @@ def write_store(path, data: SequenceData) -> Path:
         "width": int(W),
     })
     root.attrs["complete"] = True  # last: a store without it was not finished
-    if path.exists():
-        shutil.rmtree(path)  # os.replace cannot replace a non-empty directory
-    os.replace(tmp, path)
-    return path
 
 
 def _jsonable(x):
@@ -178,7 +212,7 @@ class Store:
     Use :func:`open_store` to construct it.
     """
 
-    def __init__(self, path: Path, group: zarr.Group):
+    def __init__(self, path, group: zarr.Group):
         self.path = path
         self._g = group
         self.attrs = dict(group.attrs)
@@ -215,17 +249,28 @@ class Store:
         return {name: self._g[name][...] for name in ("K", "R", "T", "frame_ids")}
 
 
-def open_store(path) -> Store:
-    """Open a store for reading, refusing one that is missing, incomplete or of another schema.
+def open_store(path, storage_options: dict | None = None) -> Store:
+    """Open a store (local path or fsspec URL) for reading, refusing one that is missing,
+    incomplete or of another schema. ``storage_options`` go to fsspec (URLs only).
 
     Raises:
         StoreError naming the store and what is wrong.
     """
-    path = Path(path)
-    if not path.exists():
-        raise StoreError(f"{path}: store does not exist")
+    if is_url(path):
+        import fsspec  # a dependency of zarr's FsspecStore; only needed for URLs
+
+        opts = dict(storage_options or {})
+        fs, fs_path = fsspec.core.url_to_fs(path, **opts)
+        if not fs.exists(fs_path):
+            raise StoreError(f"{path}: store does not exist")
+        target, kwargs = path, {"storage_options": opts}
+    else:
+        path = Path(path)
+        if not path.exists():
+            raise StoreError(f"{path}: store does not exist")
+        target, kwargs = str(path), {}
     try:
-        g = zarr.open_group(str(path), mode="r")
+        g = zarr.open_group(target, mode="r", **kwargs)
     except Exception as e:  # zarr raises several types for a non-store folder
         raise StoreError(f"{path}: not a Zarr store ({e})") from e
     attrs = dict(g.attrs)
@@ -245,9 +290,9 @@ def open_store(path) -> Store:
     return Store(path, g)
 
 
-def read_store(path) -> SequenceData:
-    """Load a whole store into memory as :class:`SequenceData`."""
-    s = open_store(path)
+def read_store(path, storage_options: dict | None = None) -> SequenceData:
+    """Load a whole store (local path or fsspec URL) into memory as :class:`SequenceData`."""
+    s = open_store(path, storage_options)
     a = s.attrs
     return SequenceData(
         K=s["K"][...], R=s["R"][...], T=s["T"][...], D=s["D"][...], D_conf=s["D_conf"][...],

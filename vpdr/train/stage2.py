@@ -158,8 +158,8 @@ def train_stage2(stores, clouds, stage1_path, out_path, cfg: TrainConfig, seed: 
 
     t0 = time.perf_counter()
     last = fit(desc="stage 2", model=model, params=list(model.pcl.parameters()), data=data,
-               n_steps=cfg.steps_stage2, step_fn=step_fn, cfg=cfg.for_stage2(), resumable=resumable, log_csv=log_csv,
-               on_fresh_start=fresh, set_mode=train_mode, stop_after=stop_after)
+               n_steps=cfg.steps_stage2, step_fn=step_fn, cfg=cfg.for_stage2(), resumable=resumable,
+               log_csv=log_csv, on_fresh_start=fresh, set_mode=train_mode, stop_after=stop_after)
     if last < cfg.steps_stage2:
         return out_path
     model.eval()

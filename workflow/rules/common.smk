@@ -64,7 +64,8 @@ def heldout_sequences(category):
 
 
 def sequence_index(wildcards):
-    return synth_sequences(wildcards.category).index(wildcards.sequence)
+    """Index of a synthetic sequence, from its name seqNNN (no list rebuilt per job)."""
+    return int(wildcards.sequence.removeprefix("seq"))
 
 
 def sequence_dir(wildcards):

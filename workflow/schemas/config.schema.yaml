@@ -465,13 +465,15 @@ $defs:
         default: 15
       seed:
         type: integer
-        description: 'Reproducibility: COLMAP''s PRNG seed and its thread count (reaches every num_threads).'
+        description: 'Reproducibility: COLMAP''s PRNG seed, and its thread count (the rule''s `threads:`),
+          which reaches the num_threads of SIFT extraction, matching and the incremental mapper.'
         default: 0
       deterministic_mapping:
         type: boolean
         description: 'Run the global mapper single-threaded even when threads > 1: its multi-threaded
-          solvers sum in a varying order (poses differed by 1e-15 between two runs with 2 threads on templeSR);
-          feature extraction, matching and the incremental mapper gave identical results with 2.'
+          solvers sum in a varying order (poses differed by 1e-15 between two runs with 2 threads on templeSR).
+          Extraction, matching and the incremental mapper are bit-identical with 2 threads (images are
+          registered in the database in name order before the threaded extraction).'
         default: true
       timeout_s:
         type: number
@@ -675,6 +677,18 @@ $defs:
         description: Start each registration from a constant-velocity prediction (else from the previous
           pose).
         default: true
+      f2m_double_raycast:
+        type: boolean
+        description: 'Ray-cast the model twice per frame: Open3D''s first ray-cast after the view needs
+          more range fragments than allocated ("Could not generate full range map") leaves block-shaped
+          holes.'
+        default: false
+      f2m_odometry_init:
+        type: boolean
+        description: 'Frame-to-model: start ICP from hybrid odometry against the last tracked frame (large
+          steps: ICP''s projective association needs the surfaces within ``icp_distance``); else from
+          the constant-velocity prediction.'
+        default: false
       odometry_iterations:
         type: array
         description: Hybrid odometry iterations per pyramid level (finest first, Open3D's order).
@@ -757,6 +771,11 @@ $defs:
         type: number
         description: 'Voxel size (x r) of the merged cloud: points in one voxel are averaged (noise, memory).'
         default: 0.004
+      min_density:
+        type: number
+        description: If fewer than this many times ``n_points`` remain, merge again with a smaller voxel
+          (once).
+        default: 1.5
       isolate:
         type: boolean
         description: Cut the object out of the scene (ground plane + camera cylinder); False keeps everything.
@@ -813,8 +832,10 @@ $defs:
         default: voxel_random
       laplacian_iterations:
         type: integer
-        description: Passes of ``PointCloud.smooth_laplacian`` (0 = no smoothing).
-        default: 5
+        description: 'Passes of ``PointCloud.smooth_laplacian`` (0 = no smoothing). Synthetic chair, fraction
+          of the object size (accuracy / completeness medians): none 0.16% / 0.34%, 3 passes of 10 neighbours
+          0.08% / 0.44%, 5 passes of 20 neighbours 0.09% / 0.63% (thin parts shrink).'
+        default: 3
       laplacian_lambda:
         type: number
         description: Step of each Laplacian pass.
@@ -822,7 +843,7 @@ $defs:
       laplacian_knn:
         type: integer
         description: Neighbours of the Laplacian.
-        default: 20
+        default: 10
       seed:
         type: integer
         description: Seed of the random sampling.
@@ -1051,6 +1072,11 @@ $defs:
         type: number
         description: the learning rate never drops below this
         default: 1.0e-05
+      decay_last:
+        type: number
+        description: the learning rate also drops tenfold for this final fraction of the steps (0 = plateau
+          rule only, as the paper); a short fixed budget never sees a plateau
+        default: 0.0
       grad_clip:
         type: number
         description: clip the gradient norm (robustness to gross SfM errors; 0 = off)
@@ -1100,6 +1126,18 @@ $defs:
         type: integer
         description: GT cloud points per training sample in l_pcl
         default: 2048
+      optimizer_stage2:
+        type:
+        - string
+        - 'null'
+        description: stage-2 optimizer (None = ``optimizer``)
+        default: null
+      lr_stage2:
+        type:
+        - number
+        - 'null'
+        description: stage-2 initial learning rate (None = ``lr``)
+        default: null
       checkpoint_every:
         type: integer
         description: steps between checkpoints (a killed run resumes from the last)
@@ -1108,6 +1146,15 @@ $defs:
         type: integer
         description: steps between rows of the loss CSV
         default: 10
+      cache_mb:
+        type: number
+        description: resized training frames kept in memory (per worker); 0 = none
+        default: 256.0
+      monitor_frames:
+        type: integer
+        description: after stage 1, median e_R^rel over pairs of up to this many frames of each training
+          sequence is logged and saved in the checkpoint (0 = off)
+        default: 64
   augment:
     type: object
     additionalProperties: false

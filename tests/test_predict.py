@@ -1,0 +1,185 @@
+"""``vpdr predict`` (subprocess, on a tiny checkpoint trained here) and vpdr.predict.predict_images:
+the files hold exactly what the Python API returns, and bad inputs fail naming the file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import open3d as o3d
+import pytest
+import torch
+
+from vpdr.cli import main
+from vpdr.geometry import scale_intrinsics, transform_points
+from vpdr.io import open_store
+from vpdr.io.sequence import read_depth_png, write_rgb
+from vpdr.models import ModelConfig
+from vpdr.predict import predict_images
+from vpdr.synth import SynthConfig, generate_sequence, write_oracle_store
+from vpdr.train import TrainConfig, load_model, train_stage1, train_stage2
+
+TINY = ModelConfig(height=30, width=40, base_width=8, hc_channels=16, vp_channels=(16, 16, 16),
+                   depth_channels=(8, 8), pcl_width=32, n_support=64, pcl_points_train=(50, 200),
+                   pcl_points_test=150)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """A store (8 frames, 60x80), its GT cloud (the fused depth maps), stage-1 and stage-2 checkpoints."""
+    root = tmp_path_factory.mktemp("predict")
+    seq, gt = root / "seq", root / "gt"
+    generate_sequence("chair", 0, seq, gt, SynthConfig(height=60, width=80, n_frames=(8, 8), max_step_deg=0.0,
+                                                        gt_points=2000), seed=1)
+    store = write_oracle_store(seq, gt, root / "chair" / "seq000.zarr", "chair", "seq000", "rgbd", seed=1)
+    st = open_store(store)
+    pts = []
+    for i in range(len(st)):  # GT cloud: the store's depth maps fused in its world frame
+        f = st.frame(i)
+        v, u = np.nonzero(f["D"] > 0)
+        cam = np.linalg.inv(f["K"]) @ np.stack([u, v, np.ones_like(u)]) * f["D"][v, u]
+        pts.append((f["R"].T @ (cam - f["T"][:, None])).T[::7])
+    cloud = root / "cloud.ply"
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(pts)))
+    o3d.io.write_point_cloud(str(cloud), pc)
+    cfg = TrainConfig(steps=12, steps_stage2=6, batch_size=2, augment_warmup=6, checkpoint_every=100,
+                      gt_points=256)
+    torch.set_num_threads(1)
+    s1 = train_stage1([store], root / "s1.pt", TINY, cfg, seed=0)
+    s2 = train_stage2([store], [cloud], s1, root / "s2.pt", cfg, seed=0)
+    images = []
+    for i in (0, 3):  # test images at 4x the network size, written as files
+        im = cv2.resize(st.frame(i)["image"], (160, 120), interpolation=cv2.INTER_LINEAR)
+        write_rgb(root / f"view{i}.png", im)
+        images.append(im)
+    return {"root": root, "store": store, "s1": s1, "s2": s2, "images": images, "K": st.frame(0)["K"]}
+
+
+def vpdr_cli(*args, cwd=None):
+    """Run the installed ``vpdr`` console script (``python -m vpdr.cli`` where it is not installed)."""
+    script = Path(sys.executable).parent / "vpdr"
+    exe = [str(script)] if script.exists() else [sys.executable, "-m", "vpdr.cli"]
+    return subprocess.run([*exe, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_predict_images_outputs(tiny):
+    model, ck = load_model(tiny["s2"])
+    K = scale_intrinsics(tiny["K"], 2.0, 2.0)  # the 160x120 test images' intrinsics
+    preds = predict_images(model, np.stack(tiny["images"]), K, tau=0.5, seed=0)
+    assert len(preds) == 2
+    M = TINY.n_support
+    for p in preds:
+        assert p["R"].shape == (3, 3) and np.allclose(p["R"] @ p["R"].T, np.eye(3), atol=1e-5)
+        assert p["T"].shape == (3,) and p["sigma_R"] > 0 and p["sigma_T"] > 0
+        assert p["depth"].shape == p["sigma_depth"].shape == (30, 40) and (p["depth"] > 0).all()
+        assert p["image_size"] == (120, 160)
+        # K_net: the 160x120 intrinsics at the network's 40x30 (quarter) resolution
+        np.testing.assert_allclose(p["K_net"][0, 0], K[0, 0] / 4, rtol=1e-6)
+        np.testing.assert_allclose(p["K_net"][0, 2], (K[0, 2] + 0.5) / 4 - 0.5, rtol=1e-6)
+        # C_tau: the support points of mass >= tau / M, in both frames
+        keep = p["delta"] >= 0.5 / M
+        np.testing.assert_array_equal(p["cloud_global"], p["support_global"][keep])
+        cam = transform_points(p["R"][None].astype(np.float64), p["T"][None].astype(np.float64),
+                               p["cloud_global"][None].astype(np.float64))[0]
+        np.testing.assert_allclose(p["cloud_camera"], cam, atol=1e-4)
+        # P_hat in the camera frame lies on the predicted depth map: z = depth at its pixel
+        P = p["partial_camera"].astype(np.float64)
+        assert P.shape == (TINY.pcl_points_test, 3)
+        uv = (p["K_net"] @ (P / P[:, 2:]).T).T[:, :2]
+        u, v = np.round(uv).astype(int).T
+        np.testing.assert_allclose(P[:, 2], p["depth"][v, u], rtol=1e-4)
+    # deterministic given the seed; K None = the checkpoint's training intrinsics
+    again = predict_images(model, tiny["images"], K, seed=0)
+    np.testing.assert_array_equal(again[1]["cloud_camera"], preds[1]["cloud_camera"])
+    dflt = predict_images(model, tiny["images"], None, K_default=np.array(ck["K_train"]))
+    np.testing.assert_allclose(dflt[0]["K_net"], np.array(ck["K_train"]), atol=1e-5)
+    with pytest.raises(ValueError, match=r"expected images \(N, H, W, 3\) uint8"):
+        predict_images(model, np.zeros((2, 8, 8), np.uint8))
+    with pytest.raises(ValueError, match=r"expected K \(N=2, 3, 3\)"):
+        predict_images(model, tiny["images"], np.eye(3)[None])
+
+
+def test_cli_writes_what_the_api_returns(tiny):
+    out = tiny["root"] / "out"
+    paths = [tiny["root"] / "view0.png", tiny["root"] / "view3.png"]
+    r = vpdr_cli("predict", "--checkpoint", tiny["s2"], "--out", out, "--fuse", *paths)
+    assert r.returncode == 0, r.stderr
+    model, ck = load_model(tiny["s2"])
+    preds = predict_images(model, tiny["images"], None, K_default=np.array(ck["K_train"]), seed=0)
+    for stem, p in zip(("view0", "view3"), preds, strict=True):
+        vp = json.loads((out / f"{stem}_viewpoint.json").read_text())
+        np.testing.assert_allclose(np.array(vp["R"]), p["R"], atol=1e-6)
+        np.testing.assert_allclose(np.array(vp["T"]), p["T"], atol=1e-6)
+        assert vp["sigma_R"] == pytest.approx(p["sigma_R"]) and vp["sigma_T"] == pytest.approx(p["sigma_T"])
+        assert vp["network_size"] == [30, 40] and vp["image_size"] == [120, 160]
+        assert vp["depth_png_scale"] == 1000
+        assert vp["meta"]["units"].startswith("metres")  # trained on a metric (RGBD) store
+        # 16-bit PNGs: millimetres of network units, to the rounding (0.5 mm)
+        d = read_depth_png(out / f"{stem}_depth.png")
+        s = read_depth_png(out / f"{stem}_depth_sigma.png")
+        assert d.shape == (30, 40)
+        np.testing.assert_allclose(d, p["depth"], atol=5e-4 + 1e-6)
+        np.testing.assert_allclose(s, p["sigma_depth"], atol=5e-4 + 1e-6)
+        vis = cv2.imread(str(out / f"{stem}_depth_vis.png"))
+        assert vis.shape == (30, 80, 3)
+        cloud = np.asarray(o3d.io.read_point_cloud(str(out / f"{stem}_cloud.ply")).points)
+        np.testing.assert_allclose(cloud, p["cloud_camera"], atol=1e-5)
+        fused = np.asarray(o3d.io.read_point_cloud(str(out / f"{stem}_cloud_fused.ply")).points)
+        np.testing.assert_allclose(fused, np.concatenate([p["cloud_camera"], p["partial_camera"]]), atol=1e-5)
+
+
+def test_cli_stage1_checkpoint_writes_no_clouds(tiny, capsys):
+    out = tiny["root"] / "out1"
+    assert main(["predict", "--checkpoint", str(tiny["s1"]), "--out", str(out), "--focal", "200",
+                 str(tiny["root"] / "view0.png")]) == 0
+    assert sorted(f.name for f in out.iterdir()) == ["view0_depth.png", "view0_depth_sigma.png",
+                                                     "view0_depth_vis.png", "view0_viewpoint.json"]
+    vp = json.loads((out / "view0_viewpoint.json").read_text())
+    np.testing.assert_allclose(vp["K_net"][0][0], 200 / 4, rtol=1e-6)
+
+
+def _fails(args, capsys) -> str:
+    """Run the CLI in-process; it must return 2 and print one error line. Returns stderr."""
+    capsys.readouterr()
+    assert main([str(a) for a in args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("vpdr predict: error: ") and err.count("\n") == 1
+    return err
+
+
+def test_cli_errors_name_the_file(tiny, tmp_path, capsys):
+    ok = tiny["root"] / "view0.png"
+    missing = tmp_path / "nope.png"
+    # once as a real process: exit status 2, message on stderr, nothing written
+    r = vpdr_cli("predict", "--checkpoint", tiny["s2"], "--out", tmp_path / "o1", ok, missing)
+    assert r.returncode == 2 and f"{missing}: image not found" in r.stderr
+    assert not (tmp_path / "o1").exists()
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(ok.read_bytes()[:40])
+    err = _fails(["predict", "--checkpoint", tiny["s2"], "--out", tmp_path / "o2", broken], capsys)
+    assert f"{broken}: unreadable image" in err
+    err = _fails(["predict", "--checkpoint", tmp_path / "none.pt", "--out", tmp_path / "o3", ok], capsys)
+    assert "none.pt: checkpoint not found" in err
+    err = _fails(["predict", "--checkpoint", broken, "--out", tmp_path / "o3", ok], capsys)
+    assert f"{broken}: not a readable vpdr checkpoint" in err
+    cfg = tmp_path / "config.yaml"
+    cfg.write_text("model:\n  height: 60\n  width: 80\n")
+    ck = ["predict", "--checkpoint", tiny["s2"]]
+    err = _fails([*ck, "--config", cfg, "--out", tmp_path / "o4", ok], capsys)
+    assert f"{tiny['s2']}: checkpoint of another model config" in err and "height: 30 vs expected 60" in err
+    cfg.write_text("model:\n  hieght: 60\n")
+    err = _fails([*ck, "--config", cfg, "--out", tmp_path / "o5", ok], capsys)
+    assert "model.hieght: unknown key" in err
+    intr = tmp_path / "intrinsics.json"
+    intr.write_text(json.dumps({"width": 80, "height": 60, "fx": 70.0, "fy": 70.0, "cx": 39.5, "cy": 29.5}))
+    err = _fails([*ck, "--intrinsics", intr, "--out", tmp_path / "o6", ok], capsys)
+    assert f"{ok}: image is 160x120 but {intr} is for 80x60" in err
+    assert not any((tmp_path / f"o{i}").exists() for i in range(2, 7))
+    # the config the checkpoint was trained with is accepted
+    good = tmp_path / "good.yaml"
+    good.write_text("model:\n" + "".join(f"  {k}: {json.dumps(v)}\n" for k, v in TINY.to_dict().items()))
+    assert main([str(a) for a in (*ck, "--config", good, "--out", tmp_path / "o7", ok)]) == 0

@@ -13,6 +13,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 import torch
+import yaml
 
 from vpdr.cli import main
 from vpdr.geometry import scale_intrinsics, transform_points
@@ -21,7 +22,8 @@ from vpdr.io.sequence import read_depth_png, write_rgb
 from vpdr.models import ModelConfig
 from vpdr.predict import predict_images
 from vpdr.synth import SynthConfig, generate_sequence, write_oracle_store
-from vpdr.train import TrainConfig, load_model, train_stage1, train_stage2
+from vpdr.train import load_model
+from vpdr.train.__main__ import main as train_main
 
 TINY = ModelConfig(height=30, width=40, base_width=8, hc_channels=16, vp_channels=(16, 16, 16),
                    depth_channels=(8, 8), pcl_width=32, n_support=64, pcl_points_train=(50, 200),
@@ -46,11 +48,20 @@ def tiny(tmp_path_factory):
     cloud = root / "cloud.ply"
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(pts)))
     o3d.io.write_point_cloud(str(cloud), pc)
-    cfg = TrainConfig(steps=12, steps_stage2=6, batch_size=2, augment_warmup=6, checkpoint_every=100,
-                      gt_points=256)
-    torch.set_num_threads(1)
-    s1 = train_stage1([store], root / "s1.pt", TINY, cfg, seed=0)
-    s2 = train_stage2([store], [cloud], s1, root / "s2.pt", cfg, seed=0)
+    # trained through `python -m vpdr.train` (its main, in-process) from a config YAML
+    config = root / "config.yaml"
+    train = dict(steps=12, steps_stage2=6, batch_size=2, augment_warmup=6, checkpoint_every=100,
+                 gt_points=256)
+    config.write_text(yaml.safe_dump({"model": TINY.to_dict(), "train": train,
+                                      "augment": {"probability": 0.5}}))
+    threads = torch.get_num_threads()
+    s1, s2 = root / "s1.pt", root / "s2.pt"
+    assert train_main(["stage1", "--config", str(config), "--stores", str(store), "--out", str(s1),
+                       "--threads", "1"]) == 0
+    assert train_main(["stage2", "--config", str(config), "--stores", str(store), "--clouds", str(cloud),
+                       "--stage1", str(s1), "--out", str(s2), "--threads", "1"]) == 0
+    torch.set_num_threads(threads)
+    assert load_model(s1, expect=TINY)[1]["step"] == 12 and load_model(s2)[1]["step"] == 6
     images = []
     for i in (0, 3):  # test images at 4x the network size, written as files
         im = cv2.resize(st.frame(i)["image"], (160, 120), interpolation=cv2.INTER_LINEAR)

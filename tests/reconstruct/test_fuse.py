@@ -75,9 +75,15 @@ def scene():
     return box_scene()
 
 
-def test_fuse_isolates_the_object(scene):
-    D, K, R, T, box = scene
-    pts, info = fuse_pointcloud(D, np.ones_like(D), K, R, T)
+@pytest.fixture(scope="module")
+def fused(scene):
+    D, K, R, T, _ = scene
+    return fuse_pointcloud(D, np.ones_like(D), K, R, T)
+
+
+def test_fuse_isolates_the_object(scene, fused):
+    box = scene[-1]
+    pts, info = fused
     assert pts.shape == (30000, 3) and pts.dtype == np.float64 and not info["with_replacement"]
     d = distance_to(box, pts)
     assert np.median(d) < 0.005 * SIZE, np.median(d)  # measured 0.5 mm with 2 mm depth noise
@@ -93,10 +99,10 @@ def test_fuse_isolates_the_object(scene):
     assert top.sum() > 1000 and all(s.sum() > 1000 for s in sides)
 
 
-def test_fuse_is_scale_free(scene):
+def test_fuse_is_scale_free(scene, fused):
     """SfM units: the same scene 20x smaller gives the same cloud, 20x smaller."""
     D, K, R, T, box = scene
-    pts, _ = fuse_pointcloud(D, None, K, R, T)
+    pts = fused[0]
     Ds, _, _, Ts, _ = box_scene(scale=0.05)
     pts_s, info_s = fuse_pointcloud(Ds, None, K, R, Ts)
     assert np.isclose(info_s["path_radius"], 0.05 * 1.5 * np.cos(np.radians(30)), rtol=1e-3)
@@ -130,10 +136,10 @@ def test_fuse_fps_sampling_and_no_smoothing(scene):
     assert np.median(distance_to(box, pts)) < 0.005 * SIZE
 
 
-def test_laplacian_reduces_noise(scene):
+def test_laplacian_reduces_noise(scene, fused):
     D, K, R, T, box = scene
     raw, _ = fuse_pointcloud(D, None, K, R, T, FuseConfig(laplacian_iterations=0))
-    smooth, _ = fuse_pointcloud(D, None, K, R, T)
+    smooth = fused[0]
     assert np.median(distance_to(box, smooth)) < 0.8 * np.median(distance_to(box, raw))
 
 

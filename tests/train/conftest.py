@@ -23,11 +23,13 @@ from vpdr.synth import SynthConfig, generate_sequence, write_oracle_store
 from vpdr.train import TrainConfig, train_stage1, train_stage2
 
 # The network and schedule of the shared run: the toy recommendation (config.yaml model:/train:)
-# at 60x80 frames, with a shorter schedule (one 24-frame sequence is learnt faster than three).
+# with a shorter schedule. Measured on this store (median e_R^rel over its pairs, eval mode): SGD lr
+# 0.01 with the last 20% of the steps at lr 0.001 reaches 2.7-3.1 deg after 400 steps (seeds 0, 1;
+# 5.3 deg with augmentation from step 150), but 7-35 deg, oscillating, between steps 150 and 320.
 TOY_MODEL = dict(depth_channels=(16, 8))
-STAGE1 = dict(steps=300, batch_size=8, optimizer="sgd", lr=0.01, decay_last=0.2, augment_warmup=150,
-              checkpoint_every=100, log_every=5)
-STAGE2 = dict(steps_stage2=80, lr_stage2=0.001, optimizer_stage2="adam", gt_points=1024)
+STAGE1 = dict(steps=400, batch_size=8, optimizer="sgd", lr=0.01, decay_last=0.2, augment_warmup=200,
+              checkpoint_every=200, log_every=5)
+STAGE2 = dict(steps_stage2=60, lr_stage2=0.001, optimizer_stage2="adam", gt_points=1024)
 
 
 def make_toy_store(root: Path, category: str = "car", index: int = 0, frames: int = 24, height: int = 60,
@@ -56,7 +58,7 @@ def toy_data(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def trained(tmp_path_factory, toy_data):
-    """The shared run: stage 1 then stage 2 on the toy store (~1.5 min on 2 cores).
+    """The shared run: stage 1 then stage 2 on the toy store (~2 CPU minutes, one thread).
 
     Returns a dict: store, cloud, model_cfg, cfg, aug_cfg, stage1, stage2 (checkpoint paths), log1,
     log2 (loss CSVs).
@@ -66,8 +68,12 @@ def trained(tmp_path_factory, toy_data):
     model_cfg = ModelConfig(**TOY_MODEL)
     cfg = TrainConfig(**STAGE1, **STAGE2)
     aug_cfg = AugmentConfig()
-    torch.set_num_threads(2)
+    # One thread: with other jobs on the machine, two OpenMP threads spin-wait for each other (measured
+    # 10x slower than one thread at load ~10 on 2 cores).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     s1 = train_stage1([store], out / "stage1.pt", model_cfg, cfg, aug_cfg, seed=0, log_csv=out / "stage1.csv")
     s2 = train_stage2([store], [cloud], s1, out / "stage2.pt", cfg, seed=0, log_csv=out / "stage2.csv")
+    torch.set_num_threads(threads)
     return {"store": store, "cloud": cloud, "model_cfg": model_cfg, "cfg": cfg, "aug_cfg": aug_cfg,
             "stage1": s1, "stage2": s2, "log1": out / "stage1.csv", "log2": out / "stage2.csv", "dir": out}

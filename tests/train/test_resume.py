@@ -13,55 +13,52 @@ import sys
 import textwrap
 import time
 
-import pytest
 import torch
 
 from vpdr.train import load_checkpoint
 
 SCRIPT = textwrap.dedent("""
-    import sys, torch
+    import sys, time, torch
     from vpdr.augment import AugmentConfig
     from vpdr.models import ModelConfig
     from vpdr.train import TrainConfig, train_stage1, train_stage2
+    import vpdr.train.stage1 as s1, vpdr.train.stage2 as s2
     torch.set_num_threads(1)
-    stage, store, cloud, out, delay = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], float(sys.argv[5])
+    stages, store, cloud, out, slow_stage = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5]
     # a small network and few steps; augmentation on from step 4 and a plateau window so that every
-    # piece of state (augmentation draws, scale tracker, scheduler) takes part
+    # piece of state (augmentation draws, scale tracker, scheduler, late lr decay) takes part
     model = ModelConfig(height=30, width=40, base_width=8, hc_channels=16, vp_channels=(16, 16, 16),
                         depth_channels=(8, 8), pcl_width=32, n_support=64, pcl_points_train=(50, 200),
                         pcl_points_test=100)
     cfg = TrainConfig(steps=24, steps_stage2=24, batch_size=2, checkpoint_every=8, log_every=1,
                       augment_warmup=4, plateau_window=5, plateau_patience=0, decay_last=0.25, gt_points=128)
-    slow = None
-    if delay > 0:  # slow each step down so that the parent can kill the run between checkpoints
-        import time, vpdr.train.stage1 as s1, vpdr.train.stage2 as s2
-        mod = s1 if stage == "1" else s2
-        name = "stage1_step" if stage == "1" else "stage2_step"
+    if slow_stage != "0":  # slow the steps of that stage so that the parent can kill it between checkpoints
+        mod, name = (s1, "stage1_step") if slow_stage == "1" else (s2, "stage2_step")
         fn = getattr(mod, name)
         def slow(*a, **k):
-            time.sleep(delay)
+            time.sleep(0.15)
             return fn(*a, **k)
         setattr(mod, name, slow)
-    if stage == "1":
+    if "1" in stages:
         train_stage1([store], out + "/s1.pt", model, cfg, AugmentConfig(), seed=5, log_csv=out + "/s1.csv")
-    else:
-        train_stage2([store], [cloud], sys.argv[6], out + "/s2.pt", cfg, seed=5, log_csv=out + "/s2.csv")
+    if "2" in stages:
+        train_stage2([store], [cloud], out + "/s1.pt", out + "/s2.pt", cfg, seed=5, log_csv=out + "/s2.csv")
 """)
 
 
-def _run(args, **kw):
+def _run(args):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    return subprocess.Popen([sys.executable, "-c", SCRIPT, *map(str, args)], env=env, stderr=subprocess.PIPE,
-                            **kw)
+    return subprocess.Popen([sys.executable, "-c", SCRIPT, *map(str, args)], env=env, stderr=subprocess.PIPE)
 
 
-def _kill_after_checkpoint(args, resume_file, timeout=120):
+def _kill_after_checkpoint(args, resume_file, timeout=300) -> int:
+    """Run, SIGKILL the process once ``resume_file`` appears; returns the step it holds."""
     p = _run(args)
     t0 = time.time()
     while not resume_file.exists():
         if p.poll() is not None:
             err = p.stderr.read().decode()[-2000:]
-            raise AssertionError(f"training ended before its first checkpoint: {err}")
+            raise AssertionError(f"training ended before its periodic checkpoint: {err}")
         if time.time() - t0 > timeout:
             p.kill()
             raise AssertionError("no periodic checkpoint appeared")
@@ -74,7 +71,7 @@ def _kill_after_checkpoint(args, resume_file, timeout=120):
 
 def _finish(args):
     p = _run(args)
-    _, err = p.communicate(timeout=300)
+    _, err = p.communicate(timeout=600)
     assert p.returncode == 0, err.decode()[-3000:]
 
 
@@ -87,24 +84,26 @@ def _same_weights(a, b):
     assert A["scale"] == B["scale"]
 
 
-@pytest.mark.parametrize("stage", ["1", "2"])
-def test_resume_after_kill_equals_uninterrupted(tmp_path, toy_data, stage):
+def _same_log(a, b, rows):
+    """Loss logs equal row for row, bar the last column (wall-clock seconds)."""
+    la, lb = a.read_text().splitlines(), b.read_text().splitlines()
+    assert len(la) == len(lb) == rows + 1
+    assert [line.rsplit(",", 1)[0] for line in la] == [line.rsplit(",", 1)[0] for line in lb]
+
+
+def test_resume_after_kill_equals_uninterrupted(tmp_path, toy_data):
     store, cloud = toy_data
     ref, cut = tmp_path / "ref", tmp_path / "cut"
     ref.mkdir(), cut.mkdir()
-    extra = []
-    if stage == "2":  # both stage-2 runs start from one stage-1 checkpoint
-        _finish(["1", store, cloud, ref, 0])
-        extra = [ref / "s1.pt"]
-    out = f"s{stage}.pt"
-    _finish([stage, store, cloud, ref, 0, *extra])
-    killed_at = _kill_after_checkpoint([stage, store, cloud, cut, 0.15, *extra], cut / f"s{stage}.resume.pt")
-    assert killed_at in (8, 16) and not (cut / out).exists()
-    _finish([stage, store, cloud, cut, 0, *extra])
-    assert not (cut / f"s{stage}.resume.pt").exists()  # removed once the final checkpoint is written
-    _same_weights(ref / out, cut / out)
-    # the loss log of the resumed run is the uninterrupted one's, row for row (bar the timings)
-    ra, rb = (p.read_text().splitlines() for p in (ref / f"s{stage}.csv", cut / f"s{stage}.csv"))
-    assert len(ra) == len(rb) == 25
-    strip = [",".join(line.split(",")[:-1]) for line in ra], [",".join(line.split(",")[:-1]) for line in rb]
-    assert strip[0] == strip[1]
+    _finish(["12", store, cloud, ref, "0"])  # both stages, uninterrupted
+    # stage 1 killed after a periodic checkpoint (step 8 or 16 of 24), then resumed
+    assert _kill_after_checkpoint(["1", store, cloud, cut, "1"], cut / "s1.resume.pt") in (8, 16)
+    assert not (cut / "s1.pt").exists()
+    # resumed stage 1 runs to the end; stage 2 is killed in turn, then resumed
+    assert _kill_after_checkpoint(["12", store, cloud, cut, "2"], cut / "s2.resume.pt") in (8, 16)
+    assert (cut / "s1.pt").exists() and not (cut / "s1.resume.pt").exists()  # removed once finished
+    _finish(["2", store, cloud, cut, "0"])
+    assert not (cut / "s2.resume.pt").exists()
+    for name in ("s1", "s2"):
+        _same_weights(ref / f"{name}.pt", cut / f"{name}.pt")
+        _same_log(ref / f"{name}.csv", cut / f"{name}.csv", 24)

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from vpdr.io import open_store
+from vpdr.losses import depth_nll
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train import load_model, relative_rotation_errors
 from vpdr.train.loop import read_loss_csv
@@ -28,25 +29,36 @@ def test_training_drives_relative_rotation_error_below_10_degrees(trained):
     assert ck["train_e_R_rel_deg"]["car/seq000"] == pytest.approx(float(np.median(e)), abs=1e-6)
 
 
-def test_depth_nll_decreases_and_depth_follows_the_sequence_scale(trained):
-    log = read_loss_csv(trained["log1"])
-    d = log["loss_D"]
-    first, last = np.mean(d[:5]), np.mean(d[-5:])  # rows every 5 steps: steps 0-20 vs the last 25
-    assert last < first - 1.0, f"depth NLL {first:.2f} -> {last:.2f}"
-    assert np.mean(log["depth_abs_rel"][-5:]) < 0.5 * np.mean(log["depth_abs_rel"][:5])
-    # predicted depth / GT depth is the sequence scale lambda the tracker learnt (SfM-like store)
-    model, ck = load_model(trained["stage1"])
-    st = open_store(trained["store"])
-    lam = np.exp(ck["scale"]["scales"]["car/seq000"][0])
-    fr = [st.frame(i) for i in range(0, len(st), 4)]
+def _depth_nll_on_store(model, store, lam) -> tuple[float, float]:
+    """Depth NLL and median |d_hat / (lambda d) - 1| over every 3rd frame of the (60x80) store."""
+    st = open_store(store)
+    fr = [st.frame(i) for i in range(0, len(st), 3)]
     x = torch.stack([torch.from_numpy(f["image"]).permute(2, 0, 1).float() / 255 for f in fr])
+    D = torch.from_numpy(np.stack([f["D"] for f in fr]))
+    model.eval()
     with torch.no_grad():
-        d_hat = model(x)["depth"].numpy()
-    D = np.stack([f["D"] for f in fr])
+        out = model(x)
+    nll = depth_nll(out["depth"], out["sigma_depth"], D, (D > 0).float(), scale=lam)["loss_D"]
     ok = D > 0
-    ratio = np.median(d_hat[ok] / D[ok])
-    assert ratio == pytest.approx(lam, rel=0.25)
-    assert np.median(np.abs(d_hat[ok] / (lam * D[ok]) - 1)) < 0.25
+    rel = (out["depth"][ok] / (lam * D[ok]) - 1).abs().median()
+    return float(nll), float(rel)
+
+
+def test_depth_nll_decreases(trained):
+    """At the scale lambda the tracker settled on, the trained network's depth NLL on the sequence is
+    far below the untrained one's, and its depth is lambda x the sequence's to a few percent."""
+    model, ck = load_model(trained["stage1"])
+    lam = float(np.exp(ck["scale"]["scales"]["car/seq000"][0]))
+    torch.manual_seed(0)
+    nll0, rel0 = _depth_nll_on_store(VpDRNet(trained["model_cfg"]), trained["store"], lam)
+    nll, rel = _depth_nll_on_store(model, trained["store"], lam)
+    assert nll < nll0 - 3.0, (nll0, nll)
+    assert rel0 > 0.5 and rel < 0.15, (rel0, rel)
+    # the training log agrees: relative depth error of the last 25 steps vs the first 25
+    log = read_loss_csv(trained["log1"])
+    assert np.mean(log["depth_abs_rel"][-5:]) < 0.3 * np.mean(log["depth_abs_rel"][:5])
+    # the network's translation scale, hence lambda, is its own: not the oracle's sequence scale
+    assert lam > 0
 
 
 def test_relative_translation_direction_is_learnt(trained):

@@ -16,7 +16,7 @@ SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
 def toy_run(tmp_path_factory):
     work = tmp_path_factory.mktemp("toy_dag")
     cmd = [SNAKEMAKE, "-j2", "-s", str(REPO / "Snakefile"), "--directory", str(work),
-           "--configfile", str(REPO / "config.yaml"), "--keep-going", "--quiet", "progress", "all"]
+           "--configfile", str(REPO / "config.yaml"), "--keep-going", "all", "--quiet", "progress"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
     if r.returncode != 0:
         logs = "\n".join(f"--- {p}\n{p.read_text()[-1500:]}" for p in sorted((work / "logs").rglob("*.log"))

@@ -122,8 +122,13 @@ class RGBDConfig:
     """... and whose centres are closer than this fraction of the keyframe's median depth (the views
     then overlap)."""
     loop_min_gap: int = 3
-    """... and that are at least this many keyframes apart."""
-    loop_min_fitness: float = 0.5
+    """... and that are at least this many keyframes apart ..."""
+    loop_min_travel_deg: float = 60.0
+    """... and between which the camera travelled at least this much (sum of keyframe-to-keyframe
+    rotations plus translations / median depth, in degrees): a revisit, not a temporal neighbour
+    that the odometry chain already links (trying those cost 2-5x the tracking time on the chairs
+    and none passed the fitness test)."""
+    loop_min_fitness: float = 0.4
     """A loop-closure registration is kept only above this fitness."""
     information_distance: float = 0.07
     """Correspondence distance (metres) for the edges' information matrices."""
@@ -582,8 +587,17 @@ def _loop_closures(odo, book, keyframes, edges, cfg):
     loops = []
     P = book.P
     kfs = [k for k in keyframes if book.tracked[k]]
+    # Cumulative travel along the keyframe chain, in degrees of view change.
+    travel = [0.0]
+    for k0, k1 in zip(kfs[:-1], kfs[1:], strict=True):
+        step = np.linalg.inv(P[k0]) @ P[k1]
+        z = max(odo.median_depth(k0), 1e-3)
+        travel.append(travel[-1] + _rot_angle_deg(step) + float(np.degrees(np.linalg.norm(step[:3, 3]) / z)))
     for a_i, a in enumerate(kfs):
-        for b in kfs[a_i + cfg.loop_min_gap:]:
+        for b_i in range(a_i + cfg.loop_min_gap, len(kfs)):
+            b = kfs[b_i]
+            if travel[b_i] - travel[a_i] < cfg.loop_min_travel_deg:
+                continue
             rel = np.linalg.inv(P[a]) @ P[b]  # b's camera in a's frame
             max_dist = cfg.loop_max_distance * odo.median_depth(a)
             if _rot_angle_deg(rel) > cfg.loop_max_angle_deg or np.linalg.norm(rel[:3, 3]) > max_dist:

@@ -59,6 +59,18 @@ def _split(x: torch.Tensor, B: int):
     return x[:, 0], x[:, 1]
 
 
+def _picks_any(gen: torch.Generator, n: int, probability: float) -> bool:
+    """Whether :func:`vpdr.augment.augment_batch` will augment any of n samples with this generator.
+
+    Work-around: augment_batch fails when it picks no sample (vpdr.augment.warp cannot reshape an
+    empty batch), so such steps skip it. It decides with its first draw, ``rand(n) < probability``,
+    which a copy of the generator replays without consuming the original's draws.
+    """
+    probe = torch.Generator()
+    probe.set_state(gen.get_state())
+    return bool((torch.rand(n, generator=probe) < probability).any())
+
+
 def stage1_step(model: VpDRNet, batch: dict, names: list[str], scale: ScaleTracker, cfg: TrainConfig,
                 aug_cfg: AugmentConfig, seed: int, step: int) -> tuple[torch.Tensor, dict]:
     """Loss of one batch of pairs (augmentation included); updates the scale tracker.
@@ -73,7 +85,8 @@ def stage1_step(model: VpDRNet, batch: dict, names: list[str], scale: ScaleTrack
     B = batch["image"].shape[0]
     metric = batch["metric"]
     depth_mask = None
-    if aug_cfg.enabled and step >= cfg.augment_warmup:
+    gen = step_generator(seed, step, 1)
+    if aug_cfg.enabled and step >= cfg.augment_warmup and _picks_any(gen, 2 * B, aug_cfg.probability):
         warp_depth = None
         if aug_cfg.depth_source == "network" and model.depth is not None:
             # the network's own depth (almost no holes), in the sequence's units: d = d_hat / lambda
@@ -84,7 +97,7 @@ def stage1_step(model: VpDRNet, batch: dict, names: list[str], scale: ScaleTrack
             model.train(was)
             lam = scale.get(names, metric).view(B, 1, 1, 1)
             warp_depth = d_hat / lam
-        aug = augment_batch(batch, aug_cfg, step_generator(seed, step, 1), depth=warp_depth)
+        aug = augment_batch(batch, aug_cfg, gen, depth=warp_depth)
         depth_mask = ~aug["hole"]
         if warp_depth is not None:
             # a view warped with the predicted depth carries no depth measurement to learn from

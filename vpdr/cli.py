@@ -90,6 +90,8 @@ def predict_main(args) -> int:
     from vpdr.predict import predict_images, write_prediction
     from vpdr.train.checkpoint import load_model
 
+    if args.out.exists() and not args.out.is_dir():
+        raise UsageError(f"{args.out}: --out exists and is not a folder")
     expect = _model_config_from_yaml(args.config) if args.config else None
     try:
         model, ck = load_model(args.checkpoint, expect=expect)

@@ -81,7 +81,8 @@ def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n
         n_points: test-time leave-out size (default ``model.config.pcl_points_test``).
         seed: seed of the leave-out draw (results are deterministic given it).
         batch: images per forward pass.
-        completion: run Phi_pcl (False, or a network without it: no clouds in the output).
+        completion: run Phi_pcl (False, or a network without it: no clouds in the output). Its
+            clouds mean something only for a stage-2 checkpoint (``ck["stage"] == 2``).
 
     Returns:
         one dict per image, NumPy float32 arrays unless noted:
@@ -110,32 +111,31 @@ def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n
     K_default = np.asarray(K_default, np.float64)
     if K_default.shape != (3, 3):
         raise ValueError(f"predict_images: expected K_default (3, 3), got {K_default.shape}")
-    x, K_net = [], []
-    for i, im in enumerate(images):
-        H, W = im.shape[:2]
-        if abs((H / W) / (h / w) - 1) > 0.02:
-            log.warning("image %d: aspect %dx%d differs from the network's %dx%d; it is stretched",
-                        i, W, H, w, h)
-        if K is None:  # K_default is at the network resolution: express it at the image's
-            Ki = scale_intrinsics(K_default, W / w, H / h)
-        else:
-            Ki = K[i]
-        xi = frame_to_input(im, Ki, h, w)
-        x.append(xi["image"])
-        K_net.append(xi["K"])
-    x, K_net = torch.stack(x), torch.stack(K_net)
     model.eval()
     g = torch.Generator().manual_seed(seed)
     use_pcl = completion and model.pcl is not None
     outs: dict[str, list] = {}
-    for i in range(0, N, batch):
-        out = model(x[i:i + batch])
+    K_net = []
+    for i0 in range(0, N, batch):  # inputs are resized batch by batch: memory does not grow with N
+        x = []
+        for i in range(i0, min(i0 + batch, N)):
+            H, W = images[i].shape[:2]
+            if abs((H / W) / (h / w) - 1) > 0.02:
+                log.warning("image %d: aspect %dx%d differs from the network's %dx%d; it is stretched",
+                            i, W, H, w, h)
+            # K_default is at the network resolution: express it at the image's
+            Ki = scale_intrinsics(K_default, W / w, H / h) if K is None else K[i]
+            xi = frame_to_input(images[i], Ki, h, w)
+            x.append(xi["image"])
+            K_net.append(xi["K"])
+        out = model(torch.stack(x))
         if use_pcl:
-            out.update(model.complete_pointcloud(out, K_net[i:i + batch],
-                                                 n_points=n_points or c.pcl_points_test, generator=g))
+            out.update(model.complete_pointcloud(out, torch.stack(K_net[i0:]), n_points=n_points or c.pcl_points_test,
+                                                 generator=g))
         for k in ("R", "T", "sigma_R", "sigma_T", "depth", "sigma_depth", "S", "delta", "P_global"):
             if k in out:
                 outs.setdefault(k, []).append(out[k])
+    K_net = torch.stack(K_net)
     o = {k: torch.cat(v) for k, v in outs.items()}
     results = []
     for i in range(N):

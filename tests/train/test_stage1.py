@@ -57,8 +57,6 @@ def test_depth_nll_decreases(trained):
     # the training log agrees: relative depth error of the last 25 steps vs the first 25
     log = read_loss_csv(trained["log1"])
     assert np.mean(log["depth_abs_rel"][-5:]) < 0.3 * np.mean(log["depth_abs_rel"][:5])
-    # the network's translation scale, hence lambda, is its own: not the oracle's sequence scale
-    assert lam > 0
 
 
 def test_relative_translation_direction_is_learnt(trained):

@@ -42,10 +42,10 @@ def test_bad_sequences_are_excluded_with_their_reason(tmp_path):
     }
     (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(config))
     work = tmp_path / "work"
-    r = subprocess.run([SNAKEMAKE, "-j2", "-s", str(REPO / "Snakefile"), "--directory", str(work),
-                        "--configfile", str(tmp_path / "cfg.yaml"),
-                        "results/reconstruction/quality.csv", "--quiet", "progress"],
-                       capture_output=True, text=True, timeout=900)
+    # targets first: --configfile and --quiet take several values and would swallow them
+    r = subprocess.run([SNAKEMAKE, "results/reconstruction/quality.csv", "-j2", "-s", str(REPO / "Snakefile"),
+                        "--directory", str(work), "--configfile", str(tmp_path / "cfg.yaml"),
+                        "--quiet", "progress"], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     q = pd.read_csv(work / "results" / "reconstruction" / "quality.csv").set_index("sequence")
     bad = q.loc["truncated"]

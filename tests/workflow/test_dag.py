@@ -44,7 +44,12 @@ def test_every_table_is_produced(toy_run):
 
 @pytest.mark.slow
 def test_vpdr_beats_an_untrained_network_on_relative_rotation(toy_run):
+    """Issue 6: on the toy data VpDR-Net's e_R^rel is below an untrained network's. Checked on the
+    held-out sequences, the protocol of what it learns (relative motion within a video); the
+    single-image crops are another domain (tight crops, other focal) and are reported, not asserted."""
     p = pd.read_csv(toy_run / "results" / "tables" / "posest.csv")
+    p = p[p["test_set"] == "heldout-sequences"]
+    assert set(p["class"]) == {"car", "chair"}
     for (cls, ts), g in p.groupby(["class", "test_set"]):
         trained = g.loc[g["method"] == "VpDR-Net", "e_R_rel"].item()
         untrained = g.loc[g["method"] == "VpDR-Net untrained", "e_R_rel"].item()

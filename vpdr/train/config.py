@@ -1,7 +1,20 @@
 """Training options (config.yaml ``train:``); the model's are ``model:`` (vpdr.models.ModelConfig).
 
-``TrainConfig()`` is the toy schedule (CI: a few minutes per stage on 2 CPU cores);
-``TrainConfig.paper()`` the paper's (sec. 5 "learning details").
+``TrainConfig()`` is the toy schedule (CI: a few minutes per stage on 2 CPU cores, with
+``model: {depth_channels: [16, 8]}``); ``TrainConfig.paper()`` the paper's (sec. 5 "learning details").
+
+Toy choices, measured on the oracle stores (3 training sequences per category, 240x320 frames, 60x80
+network, batch 8, one thread; median e_R^rel over the pairs of each training sequence, eval mode):
+
+- SGD lr 0.01 (the paper's), last 20% of the steps at lr 0.001 (``decay_last``): chairs 4.6-5.7 deg
+  after 600 steps (171 CPU s); cars 6.1-8.4 deg with ``w_T: 0.1``, but no learning at all with
+  ``w_T: 1`` (82-92 deg at step 300: the Gaussian L_T of l2-normalized SfM translations reached 381
+  when sigma_T shrank, and the clipped gradient was all translation). Adam lr 1e-3 with ``w_T: 0.1``:
+  cars 7.9-11.2 deg; on one sequence it learns the rotation faster than SGD but the depth slower
+  (abs-rel 0.6 vs 0.12 after 400 steps: the per-sequence scale lambda drifts and Adam's steps do not
+  grow with the residual).
+- Stage 2: Adam lr 1e-3 (``optimizer_stage2``, ``lr_stage2``) fits better than SGD lr 0.01 in the
+  same 150 steps (l_pcl 0.19 -> 0.127 vs 0.22 -> 0.167 network units).
 """
 
 from __future__ import annotations
@@ -18,8 +31,8 @@ class TrainConfig:
     """Options of both training stages and of the ablation switches."""
 
     # --- schedule ---
-    steps: int = 1500  # stage-1 optimizer steps
-    steps_stage2: int = 400  # stage-2 (Phi_pcl) optimizer steps
+    steps: int = 600  # stage-1 optimizer steps
+    steps_stage2: int = 150  # stage-2 (Phi_pcl) optimizer steps
     batch_size: int = 8  # Siamese pairs per step (2 x batch_size images)
     max_frame_gap: int = 0  # t' within this many stored frames of t (0: anywhere in the sequence)
     optimizer: str = "sgd"  # "sgd" (the paper: SGD with momentum) or "adam"
@@ -29,12 +42,12 @@ class TrainConfig:
     plateau_window: int = 100  # steps per averaged training loss for the plateau test
     plateau_patience: int = 3  # windows without improvement before the learning rate drops tenfold
     min_lr: float = 1.0e-5  # the learning rate never drops below this
-    decay_last: float = 0.0  # the learning rate also drops tenfold for this final fraction of the
+    decay_last: float = 0.2  # the learning rate also drops tenfold for this final fraction of the
     #   steps (0 = plateau rule only, as the paper); a short fixed budget never sees a plateau
     grad_clip: float = 10.0  # clip the gradient norm (robustness to gross SfM errors; 0 = off)
     # --- loss weights (the paper: "set empirically to achieve convergence") ---
     w_R: float = 1.0  # rotation loss L_R (or l_R)
-    w_T: float = 1.0  # translation loss L_T (or l_T)
+    w_T: float = 0.1  # translation loss L_T (or l_T); 1 stalls SfM (car) training, see above
     w_depth: float = 1.0  # depth NLL L_D
     w_pcl: float = 1.0  # support-point fit l_pcl (stage 2)
     w_delta: float = 100.0  # occupancy mass l_delta (stage 2; its values are ~1/M, hence the weight)
@@ -42,13 +55,13 @@ class TrainConfig:
     # --- ablation switches ---
     prob: bool = True  # probabilistic L_R, L_T; false = NoProb (l_R, l_T)
     pcl_loss: str = "nn"  # "nn" (the paper's l_pcl + l_delta) or "chamfer" (the Chamfer ablation)
-    augment_warmup: int = 300  # steps before augmentation (augment: section) starts: the network's
+    augment_warmup: int = 200  # steps before augmentation (augment: section) starts: the network's
     #   depth must be usable before views are warped with it
     colour_jitter: float = 0.1  # brightness/contrast jitter amplitude (0 = off)
     # --- stage 2 ---
     gt_points: int = 2048  # GT cloud points per training sample in l_pcl
-    optimizer_stage2: str | None = None  # stage-2 optimizer (None = ``optimizer``)
-    lr_stage2: float | None = None  # stage-2 initial learning rate (None = ``lr``)
+    optimizer_stage2: str | None = "adam"  # stage-2 optimizer (None = ``optimizer``)
+    lr_stage2: float | None = 0.001  # stage-2 initial learning rate (None = ``lr``)
     # --- bookkeeping ---
     checkpoint_every: int = 200  # steps between checkpoints (a killed run resumes from the last)
     log_every: int = 10  # steps between rows of the loss CSV
@@ -78,14 +91,17 @@ class TrainConfig:
 
     @classmethod
     def paper(cls, **overrides) -> TrainConfig:
-        """The paper's schedule: SGD, lr 1e-2 lowered tenfold on plateaus, weight decay 5e-4.
+        """The paper's schedule: SGD (both stages), lr 1e-2 lowered tenfold on plateaus only, weight
+        decay 5e-4, unit loss weights.
 
-        Step counts and batch size are not stated in the paper (VPNet's batch is 128); these are
-        ours for one GPU.
+        Step counts, batch size and loss weights are not stated in the paper (VPNet's batch is 128;
+        "the weights of the losses were empirically set to achieve convergence"); these are ours
+        for one GPU.
         """
         kw = dict(steps=60_000, steps_stage2=20_000, batch_size=16, optimizer="sgd", lr=0.01, momentum=0.9,
-                  weight_decay=0.0005, plateau_window=1000, plateau_patience=3, decay_last=0.0,
-                  augment_warmup=5000, gt_points=10_000, checkpoint_every=2000, log_every=50, num_workers=4)
+                  weight_decay=0.0005, plateau_window=1000, plateau_patience=3, decay_last=0.0, w_T=1.0,
+                  augment_warmup=5000, gt_points=10_000, optimizer_stage2=None, lr_stage2=None,
+                  checkpoint_every=2000, log_every=50, num_workers=4)
         kw.update(overrides)
         return cls(**kw)
 

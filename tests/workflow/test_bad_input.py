@@ -51,7 +51,7 @@ def test_bad_sequences_are_excluded_with_their_reason(tmp_path):
     bad = q.loc["truncated"]
     assert bad["status"] == "excluded" and "bad input" in bad["reason"] and "video.mp4" in bad["reason"]
     mm = q.loc["metres_as_mm"]
-    assert mm["status"] == "excluded" and "units" in mm["reason"].lower()
+    assert mm["status"] == "excluded" and "millimetres" in mm["reason"]
     good = q.loc["good"]
     assert "bad input" not in str(good["reason"])
     assert len(open_store(work / "results" / "stores" / "recon" / "car" / "good.zarr")) > 0

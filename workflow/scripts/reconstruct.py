@@ -34,5 +34,5 @@ try:
                                       from_dict(RGBDConfig, sm.params.rgbd, "rgbd"))
 except (ValueError, FileNotFoundError) as e:
     reason = str(e) if str(e).startswith("bad input") else f"bad input: {e}"
-    pipeline.failed_store(sm.output.store, c, s, modality, f"{c}/{s}: {reason}")
+    pipeline.failed_store(sm.output.store, c, s, modality, reason)
     pipeline.log.error("%s/%s: %s", c, s, reason)

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 import torch
 
-from vpdr.baselines.berhu import berhu_loss
 from vpdr.baselines.retrieval import ExemplarIndex
 from vpdr.baselines.vpnet import VPNet, bins_to_matrix, matrix_to_bins, vpnet_loss
 from vpdr.geometry import geodesic_angle, random_rotation
+from vpdr.losses import berhu_loss
 from vpdr.models.config import ModelConfig
 
 
@@ -41,10 +41,12 @@ def test_vpnet_shapes_and_loss_decreases():
 def test_berhu_hand_computed():
     pred = torch.tensor([[[1.0, 2.0, 11.0]]])
     target = torch.zeros(1, 1, 3)
-    valid = torch.ones(1, 1, 3, dtype=torch.bool)
+    conf = torch.ones(1, 1, 3)
+    target[...] = 20.0
+    pred = target - torch.tensor([[[1.0, 2.0, 11.0]]])
     c = 0.2 * 11.0
     expect = (1.0 + 2.0 + (121 + c * c) / (2 * c)) / 3  # 1 and 2 are below c = 2.2
-    assert float(berhu_loss(pred, target, valid)) == pytest.approx(expect)
+    assert float(berhu_loss(pred, target, conf)["loss_D"]) == pytest.approx(expect)
 
 
 def test_retrieval_finds_the_same_image(rng):

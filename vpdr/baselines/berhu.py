@@ -1,24 +1,11 @@
-"""BerHu-Net (Laina et al. 2016 as the paper's depth baseline): BerHu loss and MC-dropout confidence."""
+"""BerHu-Net (Laina et al. 2016 as the paper's depth baseline): MC-dropout confidence.
+
+The BerHu loss itself is :func:`vpdr.losses.berhu_loss`.
+"""
 
 from __future__ import annotations
 
 import torch
-
-
-def berhu_loss(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Reverse Huber loss with the adaptive cut-off ``c = 0.2 max|e|`` over the batch.
-
-    ``B(e) = |e|`` for ``|e| <= c`` else ``(e^2 + c^2) / (2c)``, averaged over valid pixels.
-
-    Args:
-        pred, target: (B, H, W) depth; valid: (B, H, W) bool.
-    """
-    e = (pred - target)[valid]
-    if e.numel() == 0:
-        return pred.sum() * 0.0
-    a = e.abs()
-    c = (0.2 * a.max()).detach().clamp_min(1e-6)
-    return torch.where(a <= c, a, (e * e + c * c) / (2 * c)).mean()
 
 
 @torch.no_grad()

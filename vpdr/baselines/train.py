@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vpdr.baselines.berhu import berhu_loss
 from vpdr.baselines.vpnet import VPNet, vpnet_loss
 from vpdr.data.pairs import frame_to_input
 from vpdr.io import open_store
 from vpdr.io import sequence as seqio
 from vpdr.log import progress
+from vpdr.losses import berhu_loss
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train.checkpoint import save_checkpoint
 from vpdr.train.loop import LossLog, colour_jitter, make_optimizer, make_scheduler, step_generator
@@ -146,7 +146,7 @@ def train_berhu(stores, out_path, model_cfg: ModelConfig, cfg: BaselineConfig, s
 
     def loss_fn(b):
         d = net(b["image"])["depth"]
-        return {"loss_berhu": berhu_loss(d, b["depth"], b["conf"] > 0)}
+        return {"loss_berhu": berhu_loss(d, b["depth"], b["conf"])["loss_D"]}
 
     data = FrameBatches(stores, None, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps)
     return _train(net, params, data, loss_fn, cfg, cfg.berhu_lr, seed, out_path, log_csv, {"stage": "berhu"},

@@ -41,12 +41,12 @@ OUT = REPO / "benchmarks" / "results" / "train.csv"
 # The toy network is the recommended config.yaml model: section. "bench" is our guess at a mid-size
 # network for config/bench.yaml (a quarter of the paper's widths at 120x160).
 CONFIGS = {
-    "toy": {"model": {"depth_channels": [16, 8]}, "batch_size": 8},
+    "toy": {"model": {"depth_channels": [16, 8]}, "batch_size": 8, "steps": 10},
     "bench": {"model": {"height": 120, "width": 160, "base_width": 32, "blocks": [2, 2, 2],
                         "hc_channels": 128, "vp_channels": [128, 256, 256], "depth_channels": [64, 32],
                         "pcl_width": 256, "n_support": 2048, "pcl_points_train": [500, 5000],
                         "pcl_points_test": 5000},
-              "batch_size": 8},
+              "batch_size": 8, "steps": 4},
 }
 
 
@@ -161,7 +161,8 @@ def main() -> None:
                     help="glob of training stores (default: the oracle stores)")
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
-    ap.add_argument("--steps", type=int, default=10, help="timed calls per measurement (median)")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="timed calls per measurement, median reported (default: 10 toy, 4 bench)")
     ap.add_argument("--worker", nargs=2, metavar=("CONFIG", "THREADS"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     stores = sorted(glob.glob(args.stores))
@@ -175,7 +176,8 @@ def main() -> None:
     for name in args.configs:
         for t in args.threads:
             load = os.getloadavg()[0]
-            cmd = [sys.executable, __file__, "--worker", name, str(t), "--steps", str(args.steps)]
+            steps = args.steps or CONFIGS[name]["steps"]
+            cmd = [sys.executable, __file__, "--worker", name, str(t), "--steps", str(steps)]
             env = {**os.environ, "BENCH_STORES": json.dumps(stores)}
             r = subprocess.run(cmd, capture_output=True, text=True, env=env)
             if r.returncode != 0:

@@ -22,10 +22,11 @@ from vpdr.models import ModelConfig
 from vpdr.synth import SynthConfig, generate_sequence, write_oracle_store
 from vpdr.train import TrainConfig, train_stage1, train_stage2
 
-# The network and schedule of the shared run: the toy recommendation (config.yaml model:/train:)
-# with a shorter schedule. Measured on this store (median e_R^rel over its pairs, eval mode): SGD lr
-# 0.01 with the last 20% of the steps at lr 0.001 reaches 2.7-3.1 deg after 400 steps (seeds 0, 1;
-# 5.3 deg with augmentation from step 150), but 7-35 deg, oscillating, between steps 150 and 320.
+# The network and schedule of the shared run: the toy recommendation (config.yaml model:/train:,
+# TrainConfig's defaults: SGD lr 0.01, w_T 0.1, the last 20% of the steps at lr 0.001) with a shorter
+# schedule. Measured on this store (median e_R^rel over its 276 pairs, eval mode): 2.7 deg after 400
+# steps (w_T 1: 2.7-3.1 deg, seeds 0 and 1; 5.3 deg with augmentation from step 150), but 7-35 deg,
+# oscillating, between steps 150 and 320 before the learning rate drops.
 TOY_MODEL = dict(depth_channels=(16, 8))
 STAGE1 = dict(steps=400, batch_size=8, optimizer="sgd", lr=0.01, decay_last=0.2, augment_warmup=200,
               checkpoint_every=200, log_every=5)

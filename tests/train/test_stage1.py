@@ -67,4 +67,4 @@ def test_relative_translation_direction_is_learnt(trained):
     p = predict_store_poses(model, trained["store"])
     _, e_T = relative_pose_errors(p["R"], p["T"], p["R_hat"], p["T_hat"])
     # l2-normalized relative translations: 0 = same direction, sqrt(2) = orthogonal, 2 = opposite
-    assert np.median(e_T) < 0.35
+    assert np.median(e_T) < 0.2

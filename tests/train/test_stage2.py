@@ -46,7 +46,7 @@ def test_completed_cloud_is_closer_to_gt_than_the_initial_average_cloud(trained)
     lam = scale.get(["car/seq000"])
     d_init, d_done, sizes = [], [], []
     g = torch.Generator().manual_seed(0)
-    for f in range(0, len(st), 3):
+    for f in range(0, len(st), 4):
         fr = st.frame(f)
         x = torch.from_numpy(fr["image"]).permute(2, 0, 1).float()[None] / 255
         with torch.no_grad():

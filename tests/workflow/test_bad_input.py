@@ -22,7 +22,7 @@ SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
 @pytest.mark.slow
 def test_bad_sequences_are_excluded_with_their_reason(tmp_path):
     root = tmp_path / "data"
-    cfg = SynthConfig(height=120, width=160, n_frames=(14, 14), max_step_deg=0, n_clutter=2)
+    cfg = SynthConfig(n_frames=(24, 24), max_step_deg=0)  # 240x320: SfM needs ~15 degree steps
     gt = tmp_path / "gt"
     generate_sequence("car", 0, root / "car" / "good", gt / "good", cfg, seed=1)
     generate_sequence("car", 1, root / "car" / "truncated", gt / "truncated", cfg, seed=1)

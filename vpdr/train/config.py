@@ -47,7 +47,7 @@ class TrainConfig:
     grad_clip: float = 10.0  # clip the gradient norm (robustness to gross SfM errors; 0 = off)
     # --- loss weights (the paper: "set empirically to achieve convergence") ---
     w_R: float = 1.0  # rotation loss L_R (or l_R)
-    w_T: float = 0.1  # translation loss L_T (or l_T); 1 stalls SfM (car) training, see above
+    w_T: float = 0.1  # translation loss L_T (or l_T); 1 stalled toy SfM (car) training (vpdr.train.config)
     w_depth: float = 1.0  # depth NLL L_D
     w_pcl: float = 1.0  # support-point fit l_pcl (stage 2)
     w_delta: float = 100.0  # occupancy mass l_delta (stage 2; its values are ~1/M, hence the weight)

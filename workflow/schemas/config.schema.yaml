@@ -728,12 +728,19 @@ $defs:
         default: 0.5
       loop_min_gap:
         type: integer
-        description: '... and that are at least this many keyframes apart.'
+        description: '... and that are at least this many keyframes apart ...'
         default: 3
+      loop_min_travel_deg:
+        type: number
+        description: '... and between which the camera travelled at least this much (sum of keyframe-to-keyframe
+          rotations plus translations / median depth, in degrees): a revisit, not a temporal neighbour
+          that the odometry chain already links (trying those cost 2-5x the tracking time on the chairs
+          and none passed the fitness test).'
+        default: 60.0
       loop_min_fitness:
         type: number
         description: A loop-closure registration is kept only above this fitness.
-        default: 0.5
+        default: 0.4
       information_distance:
         type: number
         description: Correspondence distance (metres) for the edges' information matrices.
@@ -1031,11 +1038,11 @@ $defs:
       steps:
         type: integer
         description: stage-1 optimizer steps
-        default: 1500
+        default: 600
       steps_stage2:
         type: integer
         description: stage-2 (Phi_pcl) optimizer steps
-        default: 400
+        default: 150
       batch_size:
         type: integer
         description: Siamese pairs per step (2 x batch_size images)
@@ -1076,7 +1083,7 @@ $defs:
         type: number
         description: the learning rate also drops tenfold for this final fraction of the steps (0 = plateau
           rule only, as the paper); a short fixed budget never sees a plateau
-        default: 0.0
+        default: 0.2
       grad_clip:
         type: number
         description: clip the gradient norm (robustness to gross SfM errors; 0 = off)
@@ -1087,8 +1094,8 @@ $defs:
         default: 1.0
       w_T:
         type: number
-        description: translation loss L_T (or l_T)
-        default: 1.0
+        description: translation loss L_T (or l_T); 1 stalled toy SfM (car) training (vpdr.train.config)
+        default: 0.1
       w_depth:
         type: number
         description: depth NLL L_D
@@ -1117,7 +1124,7 @@ $defs:
         type: integer
         description: 'steps before augmentation (augment: section) starts: the network''s depth must be
           usable before views are warped with it'
-        default: 300
+        default: 200
       colour_jitter:
         type: number
         description: brightness/contrast jitter amplitude (0 = off)
@@ -1131,13 +1138,13 @@ $defs:
         - string
         - 'null'
         description: stage-2 optimizer (None = ``optimizer``)
-        default: null
+        default: adam
       lr_stage2:
         type:
         - number
         - 'null'
         description: stage-2 initial learning rate (None = ``lr``)
-        default: null
+        default: 0.001
       checkpoint_every:
         type: integer
         description: steps between checkpoints (a killed run resumes from the last)

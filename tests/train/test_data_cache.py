@@ -44,3 +44,15 @@ def test_cache_and_open_stores_stay_bounded(toy_data, monkeypatch):
     for step in range(5):
         many[step]
         assert len(many._open) <= 2
+
+
+def test_worker_processes_see_the_same_batches(toy_data):
+    """With DataLoader workers (train.num_workers) each worker opens its own stores and cache."""
+    store, _ = toy_data
+    ds = PairBatches([store], DataConfig(30, 40, 4), seed=1, n_steps=6)
+    loader = torch.utils.data.DataLoader(ds, batch_size=None, sampler=range(2, 6), num_workers=1)
+    got = list(loader)
+    assert len(got) == 4 and len(ds._open) == 0  # nothing was opened in this process
+    for step, b in zip(range(2, 6), got, strict=True):
+        ref = ds[step]
+        assert all(torch.equal(b[k], ref[k]) for k in ref)

@@ -50,7 +50,8 @@ def test_vpdr_beats_an_untrained_network_on_relative_rotation(toy_run):
     p = pd.read_csv(toy_run / "results" / "tables" / "posest.csv")
     p = p[p["test_set"] == "heldout-sequences"]
     assert set(p["class"]) == {"car", "chair"}
-    for (cls, ts), g in p.groupby(["class", "test_set"]):
+    # chair first: an expected car failure must not skip the strict chair check
+    for (cls, ts), g in sorted(p.groupby(["class", "test_set"]), key=lambda kv: kv[0][0] == "car"):
         trained = g.loc[g["method"] == "VpDR-Net", "e_R_rel"].item()
         untrained = g.loc[g["method"] == "VpDR-Net untrained", "e_R_rel"].item()
         if cls == "car" and not trained < untrained:

@@ -25,6 +25,7 @@ first frame's camera.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import re
 import sys
@@ -501,11 +502,9 @@ def _track_frame_to_model(colors, depths, K, cfg, dev, name, book):
         else:
             P_pred = book.P[last_good]
         if cfg.f2m_odometry_init:
-            try:
+            with contextlib.suppress(_TrackingFailure):  # on failure the velocity prediction stays
                 T, _, _ = odo.register(i, last_good, np.linalg.inv(book.P[last_good]) @ P_pred)
                 P_pred = book.P[last_good] @ T
-            except _TrackingFailure:
-                pass  # keep the velocity prediction
         try:
             P_i, fit, rmse = f2m.register(i, P_pred)
             book.success(i, P_i, fit, rmse, "frame_to_model")

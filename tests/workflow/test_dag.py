@@ -71,4 +71,6 @@ def test_reconstruction_quality_against_ground_truth(toy_run):
     assert (car["rot_err_med_deg"] < 1.0).all()
     assert (car["centre_err_med_rel"] < 0.01).all()
     # every excluded sequence says why
-    assert q.loc[q["status"] == "excluded", "reason"].str.len().gt(0).all()
+    # (an empty CSV column reads back as float NaN, hence fillna/astype before .str)
+    reasons = q.loc[q["status"] == "excluded", "reason"].fillna("").astype(str)
+    assert reasons.str.len().gt(0).all(), q.loc[q["status"] == "excluded", "sequence"].tolist()

@@ -7,6 +7,11 @@ from snakemake.utils import validate
 
 from vpdr.workflow import config_errors
 
+# Jobs inherit this environment. Snakemake sets OMP_NUM_THREADS to a job's `threads:`; a passive
+# OpenMP wait policy keeps idle torch/Open3D threads from spinning, which made training up to 10x
+# slower on a loaded 2-core machine (measured in the issue-4 work).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 CONFIG_SCHEMA = workflow.source_path("../schemas/config.schema.yaml")
 
 try:

@@ -63,6 +63,17 @@ def test_switched_off(cfg):
     assert not bool(out["augmented"].any()) and not bool(out["hole"].any())
 
 
+def test_a_draw_that_picks_no_sample_returns_the_batch_unchanged():
+    batch = toy_batch(lead=(2,))
+    # find a seed whose first draw picks neither of the 2 samples at probability 0.1
+    seed = next(s for s in range(100)
+                if not bool((torch.rand(2, generator=torch.Generator().manual_seed(s)) < 0.1).any()))
+    out = augment_batch(batch, AugmentConfig(probability=0.1), torch.Generator().manual_seed(seed))
+    assert not bool(out["augmented"].any()) and not bool(out["hole"].any())
+    assert all(torch.equal(out[k], batch[k]) for k in batch)
+    assert torch.equal(out["dR"], torch.eye(3).expand(2, 3, 3)) and not bool(out["dT"].any())
+
+
 def test_the_caller_chooses_the_warping_depth():
     # sensor depth missing everywhere, the network's depth complete: warp with the latter
     batch = toy_batch(lead=(4,))

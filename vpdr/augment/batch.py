@@ -95,6 +95,11 @@ def augment_batch(batch: dict[str, torch.Tensor], cfg: AugmentConfig,
     if carried:
         src = torch.cat([src] + [batch[k].reshape(B, 1, H, W).to(src.dtype) for k in carried], dim=1)
     idx = torch.nonzero(apply).squeeze(1)  # warp only the chosen samples
+    if idx.numel() == 0:
+        # nothing drawn: the batch unchanged (the warp cannot reshape an empty batch)
+        out.update(hole=torch.zeros(*lead, H, W, dtype=torch.bool, device=dev),
+                   augmented=apply.reshape(lead), dR=eye.clone(), dT=zero)
+        return out
     w = warp(src[idx], Dw[idx], flat["K"][idx], dR[idx], dT[idx], None if vf is None else vf[idx], cfg)
 
     new_img = flat["image"].clone()

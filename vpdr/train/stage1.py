@@ -62,9 +62,9 @@ def _split(x: torch.Tensor, B: int):
 def _picks_any(gen: torch.Generator, n: int, probability: float) -> bool:
     """Whether :func:`vpdr.augment.augment_batch` will augment any of n samples with this generator.
 
-    Work-around: augment_batch fails when it picks no sample (vpdr.augment.warp cannot reshape an
-    empty batch), so such steps skip it. It decides with its first draw, ``rand(n) < probability``,
-    which a copy of the generator replays without consuming the original's draws.
+    Steps where it picks none skip augmentation altogether, the network-depth forward pass
+    included. It decides with its first draw, ``rand(n) < probability``, which a copy of the
+    generator replays without consuming the original's draws.
     """
     probe = torch.Generator()
     probe.set_state(gen.get_state())

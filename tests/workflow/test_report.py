@@ -1,9 +1,8 @@
 """The HTML report (`snakemake --report`) holds every table and figure with its caption, and opens in
 headless Chromium.
 
-Cheap (~10 s): it reuses the results of a toy run in the repository's results/ (skipped when they
-are absent) and writes the report to a temporary folder. The targets are the tables and figures:
-the full `all` target also wants results/reconstruction/quality.csv, which the toy results lack.
+It reads the session's toy DAG run (`toy_run`, tests/workflow/conftest.py) and writes the report
+to a temporary folder (~10-20 s on top of that run).
 """
 
 from __future__ import annotations
@@ -27,32 +26,28 @@ ITEMS = {  # report item -> caption file
     "results/tables/completion.csv": "completion.rst",
     "results/tables/depth.csv": "depth.rst",
     "results/figures/depth_rms.png": "depth_rms.rst",
+    "results/reconstruction/quality.csv": "quality.rst",
 }
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-needs_results = pytest.mark.skipif(not all((REPO / p).exists() for p in ITEMS),
-                                   reason="no toy results in results/ (run the toy DAG first)")
-
-
-def build_report(out: Path) -> str:
-    r = subprocess.run(["nice", SNAKEMAKE, *ITEMS, "--report", str(out), "--configfile", "config.yaml"],
-                       cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return out.read_text()
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(toy_run, tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "report.html"
-    return out, build_report(out)
+    r = subprocess.run([SNAKEMAKE, "all", "-s", str(REPO / "Snakefile"), "--directory", str(toy_run),
+                        "--report", str(out), "--configfile", str(REPO / "config.yaml")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return out, out.read_text(), toy_run
 
 
 def _first_words(rst: str, n=4) -> str:
     return " ".join(re.sub(r"``", "", rst).split()[:n])
 
 
-@needs_results
+@pytest.mark.slow
 def test_report_embeds_every_table_and_figure_with_caption(report):
-    _, html = report
+    _, html, run = report
     for item, caption in ITEMS.items():
         pattern = r'.*?"caption": "(.*?)", "mime_type".*?"data_uri": "([^"]+)"'
         m = re.search(re.escape(f'"{item}": {{') + pattern, html, re.S)
@@ -61,13 +56,13 @@ def test_report_embeds_every_table_and_figure_with_caption(report):
         assert words in m.group(1), (item, words)
         # The embedded data are the file's bytes.
         data = base64.b64decode(m.group(2).split("base64,", 1)[1])
-        assert data == (REPO / item).read_bytes(), item
+        assert data == (run / item).read_bytes(), item
 
 
-@needs_results
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed (apt-get install -y chromium)")
 def test_report_opens_in_headless_chromium(report, tmp_path):
-    path, _ = report
+    path, _, _ = report
     png = tmp_path / "report.png"
     profile = tempfile.mkdtemp(dir=tmp_path)
     subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",

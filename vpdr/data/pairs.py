@@ -27,6 +27,7 @@ import torch
 
 from vpdr.geometry import scale_intrinsics
 from vpdr.io import open_store
+from vpdr.io.store import is_url
 
 log = logging.getLogger(__name__)
 
@@ -46,24 +47,43 @@ class DataConfig:
     #   has its own), least recently used dropped first; 0 = read every frame from its store
 
 
-def list_usable_stores(stores, quality_files=None) -> list[Path]:
+def list_usable_stores(stores, quality_files=None, storage_options: dict | None = None) -> list:
     """The stores whose quality gate said ``ok`` (all stores when no quality files are given).
 
     Args:
-        stores: paths of Zarr stores.
-        quality_files: matching per-sequence quality JSON files (``{"status": "ok"|"excluded"}``).
+        stores: local paths or fsspec URLs (``s3://...``, ``file://...``) of Zarr stores.
+        quality_files: matching per-sequence quality JSON files (``{"status": "ok"|"excluded"}``),
+            local paths or fsspec URLs.
+        storage_options: passed to fsspec for URLs (as in :func:`vpdr.io.open_store`).
+
+    Returns:
+        The usable stores in the given order: ``Path`` for local paths, the URL string unchanged for
+        URLs (``Path("s3://b/x")`` would collapse the ``//`` and break the URL).
     """
-    stores = [Path(s) for s in stores]
+    stores = [s if is_url(s) else Path(s) for s in map(_fspath, stores)]
     if quality_files is None:
         return stores
     out = []
     for s, q in zip(stores, quality_files, strict=True):
-        info = json.loads(Path(q).read_text())
+        info = json.loads(_read_text(_fspath(q), storage_options))
         if info.get("status") == "ok":
             out.append(s)
         else:
             log.info("skipping %s: %s", s, info.get("reason", "excluded"))
     return out
+
+
+def _fspath(p):
+    return p if isinstance(p, str) else str(Path(p))
+
+
+def _read_text(path: str, storage_options: dict | None) -> str:
+    if not is_url(path):
+        return Path(path).read_text()
+    import fsspec  # a dependency of zarr's FsspecStore; only needed for URLs
+
+    with fsspec.open(path, "rt", **(storage_options or {})) as f:
+        return f.read()
 
 
 def _resize_frame(image: np.ndarray, K: np.ndarray, height: int, width: int, depth=None, conf=None) -> dict:

@@ -29,6 +29,7 @@ from vpdr.metrics import (
     zeta_scale,
 )
 from vpdr.models import ModelConfig, VpDRNet
+from vpdr.parallel import map_pieces
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +46,8 @@ class EvalConfig:
     viou_resolution: int = 30  # VIoU grid (the paper: 30^3)
     mc_passes: int = 70  # BerHu-Net: MC-dropout passes for the depth variance (the paper: 70)
     max_points: int = 10000  # clouds are subsampled to this many points before the metrics
+    threads: int = 1  # test images whose cloud metrics run at once (set from the rule's threads:)
+    scheduler: str = ""  # dask.distributed scheduler address (tcp://host:8786) for the cloud metrics; "" = here
 
 
 def _relative_pairs(group: np.ndarray) -> np.ndarray:
@@ -84,18 +87,24 @@ def cloud_metrics(gt_cam: list[np.ndarray], pred_cam: list[np.ndarray], metric: 
 
     SfM-trained predictions are rescaled by zeta (centroid alignment); metric ones are not.
     """
-    vs, ds = [], []
+    pieces = []
     for C, Ch in zip(gt_cam, pred_cam, strict=True):
-        C, Ch = _subsample(C, cfg.max_points, rng), _subsample(Ch, cfg.max_points, rng)
-        if len(Ch) == 0:
-            vs.append(0.0)
-            ds.append(float("nan"))
-            continue
-        if not metric:
-            Ch = zeta_scale(C, Ch) * Ch
-        vs.append(viou(C, Ch, cfg.viou_resolution))
-        ds.append(d_pcl(C, Ch))
+        # subsample here, in image order, so that the draws do not depend on the workers
+        pieces.append((_subsample(C, cfg.max_points, rng), _subsample(Ch, cfg.max_points, rng), metric,
+                       cfg.viou_resolution))
+    vs, ds = zip(*map_pieces(_image_cloud_metrics, pieces, cfg.threads, cfg.scheduler), strict=True) \
+        if pieces else ((), ())
     return {"mVIoU": float(np.mean(vs)), "mD_pcl": float(np.nanmean(ds)), "n_images": len(vs)}
+
+
+def _image_cloud_metrics(piece) -> tuple[float, float]:
+    """(VIoU, D_pcl) of one test image: ``piece`` = (GT (N, 3), predicted (M, 3), metric, resolution)."""
+    C, Ch, metric, resolution = piece
+    if len(Ch) == 0:
+        return 0.0, float("nan")
+    if not metric:
+        Ch = zeta_scale(C, Ch) * Ch
+    return viou(C, Ch, resolution), d_pcl(C, Ch)
 
 
 def _to_camera(P_global: np.ndarray, R: np.ndarray, T: np.ndarray) -> np.ndarray:

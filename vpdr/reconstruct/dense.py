@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import logging
 import math
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +27,7 @@ import cv2
 import numpy as np
 
 from vpdr.geometry.transform import camera_centre, relative_pose
-from vpdr.log import progress
+from vpdr.parallel import map_pieces
 
 log = logging.getLogger(__name__)
 
@@ -66,6 +65,9 @@ class DenseConfig:
     texture_window: int = 7
     # Frames processed in parallel (OpenCV releases the GIL; its own threading is switched off).
     threads: int = 1
+    # Address of a dask.distributed scheduler (e.g. tcp://10.0.0.1:8786) that computes the frames'
+    # depth on a cluster; "" computes them here with the rule's threads.
+    scheduler: str = ""
     # "auto": COLMAP PatchMatch when pycolmap has CUDA, else SGBM; "sgbm": always SGBM.
     method: str = "auto"
 
@@ -321,6 +323,25 @@ def fuse_depths(depths: np.ndarray, cfg: DenseConfig) -> tuple[np.ndarray, np.nd
     return depth, conf
 
 
+def _frame_depth(piece) -> tuple[np.ndarray, np.ndarray] | None:
+    """Depth and confidence of one reference frame (a piece of :func:`dense_depth`), or None.
+
+    ``piece``: (frame index, (H, W) uint8 grey reference, [(grey source, R_rel (3, 3), T_rel (3,)),
+    ...] for its neighbours, K (3, 3), (M, 3) sparse points in the reference camera, cfg). Only
+    per-frame arrays, so that it can be sent to another process or machine.
+    """
+    _, grey, pairs, K, Xi, cfg = piece
+    ests = [d for g_src, R_rel, T_rel in pairs
+            if (d := pair_depth(grey, g_src, K, R_rel, T_rel, Xi, cfg)) is not None]
+    if not ests:
+        return None
+    depth, c = fuse_depths(np.stack(ests), cfg)
+    tex = texture_mask(grey, cfg.texture_window, cfg.texture_threshold)
+    depth[~tex] = 0.0
+    c[~tex] = 0.0
+    return depth, c
+
+
 def dense_depth(images: np.ndarray, K: np.ndarray, R: np.ndarray, T: np.ndarray, points3D: np.ndarray,
                 cfg: DenseConfig | None = None, registered: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
@@ -371,35 +392,27 @@ def dense_depth(images: np.ndarray, K: np.ndarray, R: np.ndarray, T: np.ndarray,
     C = np.full((N, 3), np.nan)
     C[registered] = camera_centre(R[registered], T[registered])
 
-    def one(i: int):
+    pieces = []
+    for i in np.flatnonzero(registered).tolist():
         Xi = _visible_points(K, R[i], T[i], points3D, H, W)
         if len(Xi) < 5:
-            return i, None
+            log.info("dense depth: frame %d sees fewer than 5 sparse points", i)
+            continue
         X0 = np.median((Xi - T[i]) @ R[i], axis=0)  # centre of the visible points, world frame
-        ests = []
-        for j in select_neighbours(i, registered, C, X0, cfg):
-            R_rel, T_rel = relative_pose(R[i], T[i], R[j], T[j])
-            d = pair_depth(greys[i], greys[j], K, R_rel, T_rel, Xi, cfg)
-            if d is not None:
-                ests.append(d)
-        if not ests:
-            return i, None
-        depth, c = fuse_depths(np.stack(ests), cfg)
-        tex = texture_mask(greys[i], cfg.texture_window, cfg.texture_threshold)
-        depth[~tex] = 0.0
-        c[~tex] = 0.0
-        return i, (depth, c)
+        pairs = [(greys[j], *relative_pose(R[i], T[i], R[j], T[j]))
+                 for j in select_neighbours(i, registered, C, X0, cfg)]
+        pieces.append((i, greys[i], pairs, K, Xi, cfg))
 
     prev_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # parallel over frames instead; keeps the total at cfg.threads
     try:
-        with ThreadPoolExecutor(max_workers=max(1, cfg.threads)) as pool:
-            jobs = pool.map(one, np.flatnonzero(registered).tolist())
-            for i, out in progress(jobs, total=int(registered.sum()), desc="dense depth"):
-                if out is None:
-                    log.info("dense depth: frame %d has no usable neighbour pair", i)
-                    continue
-                D[i], conf[i] = out
+        outs = map_pieces(_frame_depth, pieces, workers=max(1, cfg.threads), scheduler=cfg.scheduler,
+                          desc="dense depth")
     finally:
         cv2.setNumThreads(prev_threads)
+    for (i, *_), out in zip(pieces, outs, strict=True):
+        if out is None:
+            log.info("dense depth: frame %d has no usable neighbour pair", i)
+            continue
+        D[i], conf[i] = out
     return D, conf

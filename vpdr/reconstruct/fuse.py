@@ -31,6 +31,7 @@ import open3d.core as o3c
 from tqdm import tqdm
 
 from vpdr.geometry import camera_centre, depth_to_points, invert_pose, opencv_to_colmap_intrinsics
+from vpdr.parallel import map_pieces
 
 log = logging.getLogger(__name__)
 
@@ -91,6 +92,11 @@ class FuseConfig:
     """Neighbours of the Laplacian."""
     seed: int = 0
     """Seed of the random sampling."""
+    threads: int = 1
+    """Frames back-projected in parallel (set from the rule's ``threads:``)."""
+    scheduler: str = ""
+    """Address of a dask.distributed scheduler (e.g. ``tcp://10.0.0.1:8786``) for the per-frame
+    back-projection; "" runs it here with the rule's threads."""
 
 
 @dataclass
@@ -198,35 +204,57 @@ def voxel_mean(points: np.ndarray, voxel: float) -> np.ndarray:
     return sums / cnt[:, None]
 
 
+def _frame_points(piece) -> np.ndarray:
+    """World points of one frame (a piece of :func:`_merge_depth`): (M, 3) float64.
+
+    ``piece``: (depth (H, W), confidence (H, W) or None, K (3, 3), camera-to-world Rc (3, 3), Tc (3,),
+    cfg, keep_region or None); only per-frame arrays, so that it can go to another process.
+    """
+    d, conf, K, Rc, Tc, cfg, keep_region = piece
+    s = max(1, int(cfg.pixel_stride))
+    d = np.asarray(d, np.float64)
+    valid = np.isfinite(d) & (d > 0)
+    if conf is not None:
+        valid &= np.asarray(conf) >= cfg.min_confidence
+    if cfg.edge_threshold > 0:
+        valid &= ~edge_mask(np.where(valid, d, 0.0), cfg.edge_threshold)
+    X = depth_to_points(np.where(valid, d, 0.0), K)[::s, ::s][valid[::s, ::s]] @ Rc.T + Tc
+    if keep_region is not None and len(X):
+        centre, up, radius = keep_region
+        rel = X - centre
+        X = X[np.sum(rel**2, 1) - (rel @ up) ** 2 < radius**2]
+    return X
+
+
 def _merge_depth(D, D_conf, K, R, T, cfg: FuseConfig, voxel: float, keep_region=None):
     """Back-project all frames into the world and voxel-merge; returns (M, 3) float64.
 
     ``keep_region``: optional (centre (3,), up (3,), radius): points farther than ``radius`` from
     the vertical axis are dropped before merging (walls and clutter outside the camera path).
+    The frames are back-projected in parallel (``cfg.threads`` / ``cfg.scheduler``), a few at a time
+    to bound the memory, and merged in frame order: the result does not depend on the workers.
     """
     Rc, Tc = invert_pose(R, T)  # camera-to-world
-    s = max(1, int(cfg.pixel_stride))
+    workers = max(1, int(cfg.threads))
+    chunk = 1 if workers == 1 and not cfg.scheduler else 4 * workers
     merged = np.zeros((0, 3))
     batch: list[np.ndarray] = []
     n_batch = 0
-    for i in tqdm(range(len(D)), desc="fuse: merge depth", disable=not sys.stderr.isatty()):
-        d = np.asarray(D[i], np.float64)
-        valid = np.isfinite(d) & (d > 0)
-        if D_conf is not None:
-            valid &= np.asarray(D_conf[i]) >= cfg.min_confidence
-        if cfg.edge_threshold > 0:
-            valid &= ~edge_mask(np.where(valid, d, 0.0), cfg.edge_threshold)
-        X = depth_to_points(np.where(valid, d, 0.0), K[i])[::s, ::s][valid[::s, ::s]] @ Rc[i].T + Tc[i]
-        if keep_region is not None and len(X):
-            centre, up, radius = keep_region
-            rel = X - centre
-            X = X[np.sum(rel**2, 1) - (rel @ up) ** 2 < radius**2]
-        if len(X):
-            batch.append(X)
-            n_batch += len(X)
-        if batch and (n_batch > 5_000_000 or i == len(D) - 1):
-            merged = voxel_mean(np.concatenate(batch + [merged]), voxel)
-            batch, n_batch = [], 0
+    N = len(D)
+    bar = tqdm(total=N, desc="fuse: merge depth", disable=not sys.stderr.isatty())
+    for start in range(0, N, chunk):
+        idx = range(start, min(start + chunk, N))
+        pieces = [(D[i], None if D_conf is None else D_conf[i], K[i], Rc[i], Tc[i], cfg, keep_region)
+                  for i in idx]
+        for i, X in zip(idx, map_pieces(_frame_points, pieces, workers, cfg.scheduler), strict=True):
+            if len(X):
+                batch.append(X)
+                n_batch += len(X)
+            if batch and (n_batch > 5_000_000 or i == N - 1):
+                merged = voxel_mean(np.concatenate(batch + [merged]), voxel)
+                batch, n_batch = [], 0
+        bar.update(len(idx))
+    bar.close()
     return merged
 
 

@@ -98,7 +98,7 @@ rule fuse_cloud:
         "logs/fuse_cloud/{category}/{sequence}.log",
     benchmark:
         "benchmarks/fuse_cloud/{category}/{sequence}.tsv"
-    threads: 1
+    threads: 2
     conda:
         "../envs/vpdr.yaml"
     message:

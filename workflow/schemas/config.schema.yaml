@@ -589,6 +589,11 @@ $defs:
         description: 'Textureless pixels are invalid: grey-level standard deviation (0-255 scale) in a
           texture_window x texture_window box below texture_threshold.'
         default: 7
+      scheduler:
+        type: string
+        description: Address of a dask.distributed scheduler (e.g. tcp://10.0.0.1:8786) that computes
+          the frames' depth on a cluster; "" computes them here with the rule's threads.
+        default: ''
       method:
         type: string
         description: '"auto": COLMAP PatchMatch when pycolmap has CUDA, else SGBM; "sgbm": always SGBM.'
@@ -855,6 +860,11 @@ $defs:
         type: integer
         description: Seed of the random sampling.
         default: 0
+      scheduler:
+        type: string
+        description: Address of a dask.distributed scheduler (e.g. ``tcp://10.0.0.1:8786``) for the per-frame
+          back-projection; "" runs it here with the rule's threads.
+        default: ''
   quality:
     type: object
     additionalProperties: false
@@ -1387,3 +1397,8 @@ $defs:
         type: integer
         description: clouds are subsampled to this many points before the metrics
         default: 10000
+      scheduler:
+        type: string
+        description: dask.distributed scheduler address (tcp://host:8786) for the cloud metrics; "" =
+          here
+        default: ''

@@ -10,8 +10,10 @@ setup_logging(sm.log[0])
 methods = ("vpdr", "noprob", "nodepth", "noaug", "chamfer", "vpnet_aligned", "vpnet_supervised", "berhu")
 usable = set(map(str, list_usable_stores(sm.input.stores, sm.input.get("quality"))))
 pairs = [(s, c) for s, c in zip(sm.input.stores, sm.input.clouds, strict=True) if s in usable]
+cfg = from_dict(EvalConfig, sm.params.evaluate, "evaluate")
+cfg.threads = sm.threads  # the rule's threads: cloud metrics of that many test images at once
 result = evaluate_category(
-    sm.wildcards.category, sm.params.modality, from_dict(EvalConfig, sm.params.evaluate, "evaluate"),
+    sm.wildcards.category, sm.params.modality, cfg,
     sm.params.seed, {m: sm.input.get(m) for m in methods if sm.input.get(m)},
     testset_dir=sm.input.get("testset"), heldout_sequences=sm.input.get("heldout_sequences", []),
     heldout_ground_truth=sm.input.get("heldout_ground_truth", []),

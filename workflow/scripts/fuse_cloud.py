@@ -10,6 +10,8 @@ from vpdr.reconstruct.pipeline import fuse_store_cloud
 
 sm = snakemake  # noqa: F821 (injected by Snakemake)
 setup_logging(sm.log[0])
-info = fuse_store_cloud(sm.input.store, sm.output[0], from_dict(FuseConfig, sm.params.fuse, "fuse"),
+cfg = from_dict(FuseConfig, sm.params.fuse, "fuse")
+cfg.threads = sm.threads  # the rule's threads: frames back-projected at once
+info = fuse_store_cloud(sm.input.store, sm.output[0], cfg,
                         ground_truth=sm.input.get("ground_truth"))
 logging.getLogger("vpdr").info("fused cloud: %s", json.dumps(info))

@@ -72,3 +72,26 @@ def test_generic_cluster_equals_local(tmp_path):
     assert fa == fb and len(fa) >= 7  # intrinsics.json, frames.parquet, 6 images
     for rel in fa:
         assert (local / TARGETS[1] / rel).read_bytes() == (cluster / TARGETS[1] / rel).read_bytes(), rel
+
+
+def test_slurm_profile_plans_the_whole_dag_with_the_real_plugin(tmp_path):
+    """The slurm profile loads with snakemake-executor-plugin-slurm (pinned) and plans every job of the
+    toy DAG, as the local profile does (a dry run: no SLURM here, so no job is submitted)."""
+    pytest.importorskip("snakemake_executor_plugin_slurm", reason="snakemake-executor-plugin-slurm not installed")
+
+    def plan(profile: str) -> dict[str, int]:
+        (tmp_path / profile).mkdir()
+        r = subprocess.run([SNAKEMAKE, "all", "-n", "-s", str(REPO / "Snakefile"), "--directory",
+                            str(tmp_path / profile), "--configfile", str(REPO / "config.yaml"),
+                            "--profile", str(REPO / "workflow" / "profiles" / profile)],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-3000:]
+        counts = {}
+        for line in (r.stdout + r.stderr).splitlines():  # the "Job stats" table: rule, count
+            parts = line.split()
+            if len(parts) == 2 and parts[1].isdigit() and not line.startswith(" "):
+                counts[parts[0]] = int(parts[1])
+        return counts
+
+    slurm, local = plan("slurm"), plan("local")
+    assert slurm == local and slurm["total"] > 20 and slurm["train_stage1"] >= 1

@@ -98,7 +98,7 @@ rule fuse_cloud:
         "logs/fuse_cloud/{category}/{sequence}.log",
     benchmark:
         "benchmarks/fuse_cloud/{category}/{sequence}.tsv"
-    threads: 2
+    threads: 1  # 2 workers measured slower (benchmarks/bench_parallel.py): jobs run side by side instead
     conda:
         "../envs/vpdr.yaml"
     message:

@@ -1,4 +1,4 @@
-# SLURM through snakemake-executor-plugin-slurm (pip install snakemake-executor-plugin-slurm).
+# SLURM through snakemake-executor-plugin-slurm (pinned in environment.lock).
 #   snakemake --profile workflow/profiles/slurm
 # Each job is an sbatch job; the rules' `threads:` become --cpus-per-task and their `resources:`
 # (mem_mb, runtime in minutes, gpu) become --mem, --time and --gpus. Set the account/partition

@@ -149,6 +149,29 @@ def undistortion(K: np.ndarray, distortion: dict | None, hw: tuple[int, int]):
     return maps, K_new
 
 
+def source_camera(intrinsics: dict | None, src_hw: tuple[int, int], source="the frames"):
+    """The camera of source frames of size ``src_hw`` = (H, W): intrinsics scaled to that size, and
+    the undistortion maps when the intrinsics carry OpenCV distortion.
+
+    Returns:
+        (maps or None, K (3, 3) of the frames after undistortion, or None without intrinsics).
+        Colour frames are remapped with ``cv2.INTER_LINEAR``; depth maps registered to them with
+        ``cv2.INTER_NEAREST`` (never blend depths across an edge).
+    """
+    if intrinsics is None:
+        return None, None
+    K, k_hw = _intrinsics_K(intrinsics, src_hw)
+    if abs(k_hw[1] / k_hw[0] - src_hw[1] / src_hw[0]) > 0.01:
+        raise ValueError(f"intrinsics: they describe a {k_hw[1]}x{k_hw[0]} image but {source} is "
+                         f"{src_hw[1]}x{src_hw[0]} (another aspect ratio); fix width/height in "
+                         "intrinsics.json")
+    # distortion coefficients act on normalised coordinates: unchanged by the resize
+    K_src = scale_intrinsics(K, src_hw[1] / k_hw[1], src_hw[0] / k_hw[0])
+    if intrinsics.get("model", "PINHOLE") == "OPENCV":
+        return undistortion(K_src, intrinsics.get("distortion"), src_hw)
+    return None, K_src
+
+
 def select_frames(sharp: np.ndarray, stride: int, window: int | None, select_sharpest: bool) -> np.ndarray:
     """Indices of the kept source frames: one per window of ``stride`` frames.
 
@@ -236,17 +259,7 @@ def extract_frames(source, out_dir, intrinsics: dict | None = None, cfg: FramesC
     out_index[keep] = np.arange(len(keep))
 
     # undistortion (intrinsics with OpenCV distortion): the stored frames are pinhole images
-    maps, K_src = None, None
-    if intrinsics is not None:
-        K, k_hw = _intrinsics_K(intrinsics, src_hw)
-        if abs(k_hw[1] / k_hw[0] - src_hw[1] / src_hw[0]) > 0.01:
-            raise ValueError(f"intrinsics: they describe a {k_hw[1]}x{k_hw[0]} image but {source} is "
-                             f"{src_hw[1]}x{src_hw[0]} (another aspect ratio); fix width/height in "
-                             "intrinsics.json")
-        # distortion coefficients act on normalised coordinates: unchanged by the resize
-        K_src = scale_intrinsics(K, src_hw[1] / k_hw[1], src_hw[0] / k_hw[0])
-        if intrinsics.get("model", "PINHOLE") == "OPENCV":
-            maps, K_src = undistortion(K_src, intrinsics.get("distortion"), src_hw)
+    maps, K_src = source_camera(intrinsics, src_hw, source)
 
     # pass 2: write the kept frames (decoding again keeps memory at one frame)
     out_dir.mkdir(parents=True, exist_ok=True)

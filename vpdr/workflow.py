@@ -40,6 +40,7 @@ import typing  # noqa: E402
 # config section -> "module:Class"; the order is the order of the stages
 STAGE_SECTIONS = {
     "synth": "vpdr.synth:SynthConfig",
+    "ingest": "vpdr.ingest:IngestConfig",
     "frames": "vpdr.frames:FramesConfig",
     "sfm": "vpdr.reconstruct.sfm:SfMConfig",
     "dense": "vpdr.reconstruct.dense:DenseConfig",
@@ -52,6 +53,7 @@ STAGE_SECTIONS = {
     "align": "vpdr.baselines.align:AlignConfig",
     "baselines": "vpdr.baselines.train:BaselineConfig",
     "evaluate": "vpdr.evaluate.run:EvalConfig",
+    "figures": "vpdr.evaluate.figures:FigureConfig",
 }
 # runtime settings that come from the rule (``threads:``), never from config.yaml
 RUNTIME_FIELDS = {"threads", "num_workers"}

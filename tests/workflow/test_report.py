@@ -27,6 +27,9 @@ ITEMS = {  # report item -> caption file
     "results/tables/depth.csv": "depth.rst",
     "results/figures/depth_rms.png": "depth_rms.rst",
     "results/reconstruction/quality.csv": "quality.rst",
+    "results/figures/viewpoints.png": "viewpoints.rst",
+    "results/figures/depth_maps.png": "depth_maps.rst",
+    "results/figures/completion.png": "completion_clouds.rst",
 }
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

@@ -141,8 +141,14 @@ def reconstruct_rgb(frames_dir, store_path, work_dir, category: str, sequence: s
 
 
 def read_depth_frames(seq_dir, source_frames: np.ndarray, shape_hw: tuple[int, int]) -> np.ndarray:
-    """Depth of the given source frames of an RGBD sequence, resized (nearest) to ``shape_hw``."""
+    """Depth of the given source frames of an RGBD sequence, resized (nearest) to ``shape_hw``.
+
+    With OpenCV distortion in ``intrinsics.json`` the depth maps (registered to the colour frames)
+    are undistorted like the colour frames (:func:`vpdr.frames.source_camera`), nearest-neighbour.
+    """
     import cv2
+
+    from vpdr.frames import source_camera
 
     seq_dir = Path(seq_dir)
     depth_files = seqio.list_frames(seq_dir / seqio.DEPTH_DIR) if (seq_dir / seqio.DEPTH_DIR).is_dir() else []
@@ -153,9 +159,16 @@ def read_depth_frames(seq_dir, source_frames: np.ndarray, shape_hw: tuple[int, i
         raise ValueError(f"{seq_dir}: {len(rgb_files)} RGB frames but {len(depth_files)} depth frames; "
                          "each rgb/NNNNNN.png needs its depth/NNNNNN.png")
     H, W = shape_hw
+    intr = seqio.read_intrinsics(seq_dir / seqio.INTRINSICS) if (seq_dir / seqio.INTRINSICS).exists() else None
+    maps_hw = None  # the colour frames were undistorted: the depth registered to them must be too
     out = []
     for f in source_frames:
         d = seqio.read_depth_png(depth_files[int(f)])
+        if intr is not None and intr["model"] == "OPENCV":
+            if maps_hw is None or maps_hw[1] != d.shape:
+                maps_hw = (source_camera(intr, d.shape, depth_files[int(f)])[0], d.shape)
+            if maps_hw[0] is not None:
+                d = cv2.remap(d, *maps_hw[0], cv2.INTER_NEAREST)
         if d.shape != (H, W):
             d = cv2.resize(d, (W, H), interpolation=cv2.INTER_NEAREST)
         out.append(d)
@@ -200,13 +213,17 @@ def assess_store(store_path, out_json, cfg: QualityConfig, category: str, sequen
     status, reason = gate(q, cfg, failure=q.get("failure"))
     row = {"category": category, "sequence": sequence, "method": q.get("method", s.attrs["source"]),
            "status": status, "reason": reason, **{k: v for k, v in q.items() if _scalar(v)}}
-    if ground_truth is not None and len(s) >= 3:
+    # ground truth: the generator's (cameras.npz + frames.npz), or a user capture's reference poses
+    # (cameras.npz only, written by the ingest rule; an empty folder when the capture has none)
+    if ground_truth is not None and len(s) >= 3 and (Path(ground_truth) / seqio.CAMERAS).exists():
         gt = seqio.read_cameras(Path(ground_truth) / seqio.CAMERAS)
         poses = s.poses()
-        with np.load(Path(ground_truth) / seqio.FRAMES) as fz:
-            gt_depth, gt_mask = fz["depth"], fz["mask"]
+        gt_depth = gt_mask = None
+        if (Path(ground_truth) / seqio.FRAMES).exists():
+            with np.load(Path(ground_truth) / seqio.FRAMES) as fz:
+                gt_depth, gt_mask = fz["depth"], fz["mask"]
         D = s["D"][...]
-        if D.shape[1:] != gt_depth.shape[1:]:
+        if gt_depth is not None and D.shape[1:] != gt_depth.shape[1:]:
             gt_depth = gt_mask = None  # working resolution differs from the render: poses only
         row.update(errors_against_ground_truth(
             poses["R"], poses["T"], poses["frame_ids"], gt["R"], gt["T"], metric=s.metric_scale,

@@ -1,4 +1,5 @@
 # Config validation, sequence lists and input functions shared by all rules.
+import functools
 import os
 from pathlib import Path
 
@@ -73,11 +74,50 @@ def sequence_index(wildcards):
     return int(wildcards.sequence.removeprefix("seq"))
 
 
+INGESTED = "resources/ingested"
+
+
+def user_sequence_dir(wildcards):
+    """The user's own folder of a sequence: <data.root>/<category>/<sequence>."""
+    return str(Path(config["data"]["root"]) / wildcards.category / wildcards.sequence)
+
+
+@functools.cache
+def sequence_layout(category, sequence):
+    """Layout of a user's sequence folder: data.layout, or detected per sequence.
+
+    An undetectable folder counts as needing ingest: the ingest job then records the reason (naming
+    the folder and the layouts it knows) for the quality report, and the other sequences go on.
+    """
+    layout = config["data"].get("layout", "auto")
+    if layout != "auto":
+        return layout
+    from vpdr.ingest import detect_layout
+
+    try:
+        return detect_layout(Path(config["data"]["root"]) / category / sequence)
+    except ValueError:
+        return "unknown"
+
+
+def needs_ingest(wildcards):
+    return config["data"]["source"] == "folder" and sequence_layout(
+        wildcards.category, wildcards.sequence) != "project"
+
+
 def sequence_dir(wildcards):
-    """Input folder of a sequence (synthetic or the user's)."""
+    """Input folder of a sequence: synthetic, the user's own (project layout, used in place), or
+    the user's capture converted by the ingest rule."""
     if config["data"]["source"] == "synthetic":
         return f"{SYNTH}/{wildcards.category}/sequences/{wildcards.sequence}"
-    return str(Path(config["data"]["root"]) / wildcards.category / wildcards.sequence)
+    if needs_ingest(wildcards):
+        return f"{INGESTED}/{wildcards.category}/sequences/{wildcards.sequence}"
+    return user_sequence_dir(wildcards)
+
+
+def ingest_layout(wildcards):
+    layout = sequence_layout(wildcards.category, wildcards.sequence)
+    return None if layout == "unknown" else layout
 
 
 def ground_truth_dir(wildcards):
@@ -111,14 +151,22 @@ def reconstruct_inputs(wildcards):
 
 
 def assess_inputs(wildcards):
+    """The store, and ground truth to measure it against: the generator's, or the reference poses
+    that came with a user's capture (ingested; for the quality report only, never for training)."""
     inputs = {"store": f"results/stores/recon/{wildcards.category}/{wildcards.sequence}.zarr"}
     if has_ground_truth():
         inputs["ground_truth"] = ground_truth_dir(wildcards)
+    elif needs_ingest(wildcards):
+        inputs["ground_truth"] = f"{INGESTED}/{wildcards.category}/ground_truth/{wildcards.sequence}"
     return inputs
 
 
 def fuse_inputs(wildcards):
-    return assess_inputs(wildcards)
+    # the cloud's accuracy needs the generator's mesh: synthetic ground truth only
+    inputs = {"store": f"results/stores/recon/{wildcards.category}/{wildcards.sequence}.zarr"}
+    if has_ground_truth():
+        inputs["ground_truth"] = ground_truth_dir(wildcards)
+    return inputs
 
 
 def quality_files():
@@ -212,5 +260,22 @@ TABLES = ["results/tables/posest.csv", "results/tables/ablation.csv", "results/t
           "results/tables/depth.csv", "results/figures/depth_rms.png"]
 
 
+def figure_inputs(wildcards):
+    """Per category, the VpDR-Net checkpoint and test sets of `evaluate`, named <input>__<category>."""
+    from types import SimpleNamespace
+
+    inputs = {}
+    for c in CATEGORIES:
+        ev = evaluation_inputs(SimpleNamespace(category=c))
+        for k in ("vpdr", "testset", "heldout_sequences", "heldout_ground_truth"):
+            if k in ev:
+                inputs[f"{k}__{c}"] = ev[k]
+    return inputs
+
+
+FIGURES = ["results/figures/viewpoints.png", "results/figures/depth_maps.png",
+           "results/figures/completion.png"]
+
+
 def all_targets():
-    return ["results/reconstruction/quality.csv", *TABLES]
+    return ["results/reconstruction/quality.csv", *TABLES, *FIGURES]

@@ -46,3 +46,37 @@ rule tables:
         "../envs/vpdr.yaml"
     script:
         "../scripts/tables.py"
+
+
+rule figures:
+    input:
+        unpack(figure_inputs),
+    output:
+        viewpoints=report(
+            "results/figures/viewpoints.png", caption="../report/viewpoints.rst", category="Figures"
+        ),
+        depth_maps=report(
+            "results/figures/depth_maps.png", caption="../report/depth_maps.rst", category="Figures"
+        ),
+        completion=report(
+            "results/figures/completion.png", caption="../report/completion_clouds.rst", category="Figures"
+        ),
+    params:
+        categories=CATEGORIES,
+        modalities={c: category_config(c)["modality"] for c in CATEGORIES},
+        evaluate=config["evaluate"],
+        figures=config.get("figures", {}),
+        seed=config["seed"],
+    log:
+        "logs/figures/figures.log",
+    benchmark:
+        "benchmarks/figures/figures.tsv"
+    threads: 2
+    resources:
+        mem_mb=4000,
+    conda:
+        "../envs/vpdr.yaml"
+    message:
+        "Drawing the qualitative figures (viewpoints, depth maps, completed clouds)"
+    script:
+        "../scripts/figures.py"

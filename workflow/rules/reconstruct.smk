@@ -3,6 +3,30 @@
 # sequence and the dataset-wide report. One job per sequence throughout.
 
 
+rule ingest:
+    # A user's capture in another layout (image folder, 7-Scenes, Middlebury, nerfstudio) -> the
+    # project's sequence layout; reference poses, when it has them, -> ground_truth/ (cameras.npz).
+    input:
+        user_sequence_dir,
+    output:
+        sequence=directory(f"{INGESTED}/{{category}}/sequences/{{sequence}}"),
+        ground_truth=directory(f"{INGESTED}/{{category}}/ground_truth/{{sequence}}"),
+    params:
+        layout=ingest_layout,
+        ingest=config["ingest"],
+    log:
+        "logs/ingest/{category}/{sequence}.log",
+    benchmark:
+        "benchmarks/ingest/{category}/{sequence}.tsv"
+    threads: 1
+    conda:
+        "../envs/vpdr.yaml"
+    message:
+        "Ingesting {wildcards.category}/{wildcards.sequence} ({params.layout} layout)"
+    script:
+        "../scripts/ingest.py"
+
+
 rule extract_frames:
     input:
         sequence_dir,

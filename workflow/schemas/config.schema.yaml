@@ -58,6 +58,20 @@ properties:
         - 'null'
         description: Folder of the user's sequences (source 'folder' only).
         default: null
+      layout:
+        type: string
+        enum:
+        - auto
+        - project
+        - image_folder
+        - 7scenes
+        - middlebury
+        - nerfstudio
+        description: 'Layout of each sequence folder under root (source ''folder'' only): ''auto'' detects
+          it per sequence; ''project'' is used in place, any other is converted by the ingest rule into
+          resources/ingested/ (reference poses, when the capture has them, go to its ground_truth/ folder
+          for the quality report only).'
+        default: auto
     required:
     - source
   categories:
@@ -102,6 +116,9 @@ properties:
   synth:
     $ref: '#/$defs/synth'
     default: {}
+  ingest:
+    $ref: '#/$defs/ingest'
+    default: {}
   frames:
     $ref: '#/$defs/frames'
     default: {}
@@ -137,6 +154,9 @@ properties:
     default: {}
   evaluate:
     $ref: '#/$defs/evaluate'
+    default: {}
+  figures:
+    $ref: '#/$defs/figures'
     default: {}
 $defs:
   synth:
@@ -338,6 +358,31 @@ $defs:
         type: integer
         description: unseen instances per category; images draw instances round-robin
         default: 8
+  ingest:
+    type: object
+    additionalProperties: false
+    description: Options of :func:`ingest_sequence`. (vpdr.ingest.IngestConfig)
+    default: {}
+    properties:
+      depth_scale:
+        type: number
+        description: 'Depth PNG units per metre (1000: millimetres as in 7-Scenes/Redwood; TUM RGB-D uses
+          5000).'
+        default: 1000.0
+      depth_invalid_at:
+        type: integer
+        description: Depth values at or above this raw value are invalid (7-Scenes marks holes with 65535).
+        default: 65535
+      plausible_median_depth:
+        type: array
+        description: The median valid depth must lie in this range (metres), else the units are wrong.
+        default:
+        - 0.1
+        - 20.0
+      read_ground_truth:
+        type: boolean
+        description: Reference poses are read whenever present; False skips them.
+        default: true
   frames:
     type: object
     additionalProperties: false
@@ -1402,3 +1447,29 @@ $defs:
         description: dask.distributed scheduler address (tcp://host:8786) for the cloud metrics; "" =
           here
         default: ''
+  figures:
+    type: object
+    additionalProperties: false
+    description: Options of the qualitative figures 3, 5 and 6 (config.yaml ``figures:``). (vpdr.evaluate.figures.FigureConfig)
+    default: {}
+    properties:
+      n_images:
+        type: integer
+        description: test images per category in each figure (a seeded random choice)
+        default: 6
+      panel_inches:
+        type: number
+        description: side of one square panel (inches)
+        default: 2.0
+      dpi:
+        type: integer
+        description: 'PNG resolution: one panel is panel_inches x dpi pixels wide and high'
+        default: 100
+      max_points:
+        type: integer
+        description: points drawn per cloud or overlay (a seeded subsample)
+        default: 3000
+      columns:
+        type: integer
+        description: 'figure 3: panels per row'
+        default: 6

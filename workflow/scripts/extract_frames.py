@@ -7,12 +7,15 @@ failing the job, so the other sequences' results are untouched and the quality r
 from vpdr.config import from_dict
 from vpdr.frames import FramesConfig
 from vpdr.log import setup_logging
-from vpdr.reconstruct.pipeline import extract_sequence_frames, record_failure
+from vpdr.reconstruct.pipeline import extract_sequence_frames, read_failure, record_failure
 
 sm = snakemake  # noqa: F821 (injected by Snakemake)
 setup_logging(sm.log[0])
+failure = read_failure(sm.input[0])  # the ingest rule could not read the user's capture
 try:
+    if failure:
+        raise ValueError(failure)
     extract_sequence_frames(sm.input[0], sm.params.modality, sm.output[0],
                             from_dict(FramesConfig, sm.params.frames, "frames"))
 except (ValueError, FileNotFoundError) as e:
-    record_failure(sm.output[0], f"bad input: {e}")
+    record_failure(sm.output[0], str(e) if str(e).startswith("bad input") else f"bad input: {e}")

@@ -34,10 +34,12 @@ def _store(path, R, T, units="sfm-units"):
 def test_reference_poses_without_frames_give_pose_errors(tmp_path):
     Rg, Tg = _ring()
     # the reconstruction: the reference in another gauge (scale 0.3, rotated, shifted), with a known
-    # 2-degree rotation error on every camera
+    # 2-degree rotation error on every camera, about a random axis each
     G = Rotation.from_euler("xyz", [20, -35, 60], degrees=True).as_matrix()
     s, t = 0.3, np.array([1.0, -2.0, 0.5])
-    noise = Rotation.from_rotvec(np.tile([0.0, 0.0, np.deg2rad(2.0)], (N, 1))).as_matrix()
+    axes = np.random.default_rng(0).normal(size=(N, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    noise = Rotation.from_rotvec(np.deg2rad(2.0) * axes).as_matrix()
     R = noise @ Rg @ G.T  # world' = s G world + t
     C = s * (np.einsum("nji,nj->ni", Rg, -Tg) @ G.T) + t
     T = -np.einsum("nij,nj->ni", R, C)

@@ -11,7 +11,14 @@ import pytest
 from vpdr.geometry import invert_pose, look_at, so3_log
 from vpdr.io import sequence as seqio
 from vpdr.reconstruct.fuse import fuse_pointcloud
-from vpdr.reconstruct.rgbd import RGBDConfig, check_rgbd_inputs, pose_errors, track_rgbd
+from vpdr.reconstruct.rgbd import (
+    RGBDConfig,
+    check_rgbd_inputs,
+    longest_tracked_run,
+    pose_errors,
+    track_rgbd,
+    tracked_runs,
+)
 
 SEVEN_SCENES = Path(__file__).resolve().parents[3] / "shared" / "data" / "7scenes_redkitchen_000-149"
 
@@ -190,3 +197,22 @@ def test_pose_errors_recovers_rigid_gauge():
     X = rng.normal(size=(5, 3))
     assert np.allclose(e["s"] * (X @ Rh.T + th) @ e["R_a"].T + e["t"], X)
 
+
+
+def test_same_input_gives_identical_tracking(chair):
+    """Determinism (issue 3): the same frames and config give the same poses, run after run."""
+    c, d, K = chair["colors"][:12], chair["depths"][:12], chair["K"]
+    a, b = (track_rgbd(c, d, K, RGBDConfig(), name="chair_0") for _ in range(2))
+    np.testing.assert_array_equal(a.tracked, b.tracked)
+    np.testing.assert_array_equal(a.R, b.R)
+    np.testing.assert_array_equal(a.T, b.T)
+
+
+def test_tracking_gaps_split_the_path_and_the_longest_piece_is_kept():
+    t = np.array([1, 1, 1, 0, 0, 1, 1, 1, 1, 0, 1], bool)
+    assert tracked_runs(t) == [(0, 2), (5, 8), (10, 10)]
+    np.testing.assert_array_equal(np.flatnonzero(longest_tracked_run(t)), [5, 6, 7, 8])
+    assert tracked_runs(np.ones(4, bool)) == [(0, 3)] and longest_tracked_run(np.ones(4, bool)).all()
+    assert tracked_runs(np.zeros(3, bool)) == [] and not longest_tracked_run(np.zeros(3, bool)).any()
+    # equal pieces: the first one (it holds frame 0, the world frame)
+    np.testing.assert_array_equal(np.flatnonzero(longest_tracked_run([1, 1, 0, 1, 1])), [0, 1])

@@ -17,7 +17,7 @@ Functions accept NumPy arrays or torch tensors with arbitrary leading batch dime
 unless their docstring says otherwise.
 """
 
-from vpdr.geometry.align import align_poses_sim3, umeyama
+from vpdr.geometry.align import align_poses_axes, align_poses_sim3, umeyama
 from vpdr.geometry.camera import (
     colmap_to_opencv_intrinsics,
     crop_intrinsics,
@@ -62,6 +62,7 @@ __all__ = [
     "w2c_to_c2w",
     "w2c_to_middlebury_par",
     "w2c_to_opengl_c2w",
+    "align_poses_axes",
     "align_poses_sim3",
     "camera_centre",
     "colmap_to_opencv_intrinsics",

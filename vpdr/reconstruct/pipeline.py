@@ -177,7 +177,7 @@ def read_depth_frames(seq_dir, source_frames: np.ndarray, shape_hw: tuple[int, i
 
 def reconstruct_rgbd(seq_dir, frames_dir, store_path, category: str, sequence: str, rgbd_cfg) -> dict:
     """RGBD tracking (Open3D) -> store with the sensor depth (metres). Returns the quality dict."""
-    from vpdr.reconstruct.rgbd import track_rgbd
+    from vpdr.reconstruct.rgbd import longest_tracked_run, track_rgbd, tracked_runs
 
     images, kept, K = _read_frames(Path(frames_dir))
     N, H, W = images.shape[:3]
@@ -186,6 +186,15 @@ def reconstruct_rgbd(seq_dir, frames_dir, store_path, category: str, sequence: s
     name = f"{category}/{sequence}"
     res = track_rgbd(images, depths, K, rgbd_cfg, name=name)
     ok = np.asarray(res.tracked, bool)
+    runs = tracked_runs(ok)
+    if len(runs) > 1:  # the pieces on either side of a tracking gap are not tied together: keep one
+        ok = longest_tracked_run(ok)
+        a, b = runs[[r[1] - r[0] for r in runs].index(int(ok.sum()) - 1)]
+        gap_note = (f"tracking gaps split the path into {len(runs)} pieces {runs}; kept frames {a}-{b} "
+                    f"(the longest), dropped {int(res.tracked.sum() - ok.sum())} tracked frames")
+        log.warning("%s: %s", name, gap_note)
+    else:
+        gap_note = ""
     q = compute_quality(N, res.R[ok], res.T[ok], source_frames[ok], D_conf=(depths[ok] > 0))
     q.update(method="kinectfusion", tracker=res.method, rgbd_status=res.status, timings=res.timings,
              loop_closures=len(res.loop_closures))
@@ -193,8 +202,9 @@ def reconstruct_rgbd(seq_dir, frames_dir, store_path, category: str, sequence: s
         q["failure"] = f"RGBD tracking stopped: {res.reason}"
         _failed_store(store_path, category, sequence, "kinectfusion", "metres", H, W, q)
         return q
-    if res.reason:
-        q["tracking_note"] = res.reason
+    if res.reason or gap_note:
+        q["tracking_note"] = "; ".join(x for x in (res.reason, gap_note) if x)
+    q["tracking_pieces"] = len(runs)
     write_store(store_path, SequenceData(
         K=np.repeat(K[None], ok.sum(), 0), R=res.R[ok], T=res.T[ok], D=depths[ok].astype(np.float32),
         D_conf=(depths[ok] > 0).astype(np.float32), images=images[ok], frame_ids=source_frames[ok],

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vpdr.geometry import align_poses_sim3, camera_centre, geodesic_angle
+from vpdr.geometry import align_poses_axes, camera_centre, geodesic_angle
 
 
 @dataclass
@@ -140,7 +140,8 @@ def errors_against_ground_truth(R, T, frame_ids, gt_R, gt_T, metric: bool, D=Non
     Rg, Tg = np.asarray(gt_R)[idx], np.asarray(gt_T)[idx]
     if len(idx) < 3:
         return {"rot_err_med_deg": float("nan"), "centre_err_med_rel": float("nan")}
-    al = align_poses_sim3(R, T, Rg, Tg, with_scale=not metric)
+    # centres + camera-axis points: on a short arc the centres alone leave the rotation loose
+    al = align_poses_axes(R, T, Rg, Tg, with_scale=not metric)
     rot = np.rad2deg(geodesic_angle(al["R"], Rg))
     Cg = camera_centre(Rg, Tg)
     cerr = np.linalg.norm(camera_centre(al["R"], al["T"]) - Cg, axis=1)

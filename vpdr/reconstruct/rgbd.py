@@ -39,13 +39,13 @@ import open3d.core as o3c
 from tqdm import tqdm
 
 from vpdr.geometry import (
+    align_poses_axes,
     align_poses_sim3,
     camera_centre,
     geodesic_angle,
     invert_pose,
     opencv_to_colmap_intrinsics,
     scale_intrinsics,
-    umeyama,
 )
 
 log = logging.getLogger(__name__)
@@ -135,6 +135,11 @@ class RGBDConfig:
     """Correspondence distance (metres) for the edges' information matrices."""
     pose_graph_edge_prune: float = 0.25
     """Open3D's edge_prune_threshold: uncertain edges whose line process falls below it are dropped."""
+    deterministic: bool = True
+    """Run Open3D single-threaded while tracking (``open3d.utility.set_max_threads(1)``): its
+    multi-threaded reductions change the poses by ~1e-4 from run to run (measured: max |dR| 7e-5 on
+    a 12-frame chair, with or without OpenMP limits), single-threaded they are bitwise equal, at
+    1.4x the time (0.11 vs 0.08 s for those 12 frames at 2 threads)."""
 
 
 @dataclass
@@ -380,6 +385,36 @@ def _velocity_prediction(P, i):
     return P[i - 1].copy()
 
 
+def tracked_runs(tracked) -> list[tuple[int, int]]:
+    """Maximal runs of consecutive tracked frames, as (first, last) indices, in order.
+
+    Args:
+        tracked: (N,) bool, ``RGBDResult.tracked``.
+    """
+    t = np.asarray(tracked, bool)
+    edges = np.diff(np.concatenate([[0], t.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), (np.flatnonzero(edges == -1) - 1).tolist(), strict=True))
+
+
+def longest_tracked_run(tracked) -> np.ndarray:
+    """(N,) bool mask of the longest run of consecutive tracked frames (the first of equal ones).
+
+    Why: after a frame that could not be tracked, the next one is registered to a keyframe from
+    before the gap over a wider baseline, from a constant-velocity guess, and it can converge to a
+    wrong pose; every later frame then inherits that offset. Measured on the bench preset's chairs
+    (config/bench.yaml, 19 sequences): the 4 with a gap had 6-14 degree median rotation errors, each
+    a pair of rigid pieces that were individually within 0.4 degrees of the ground truth; the 15
+    without a gap had 0.05-0.87 degrees. So, like COLMAP's largest model, only one piece is kept.
+    """
+    t = np.asarray(tracked, bool)
+    out = np.zeros(len(t), bool)
+    runs = tracked_runs(t)
+    if runs:
+        a, b = max(runs, key=lambda r: r[1] - r[0])
+        out[a:b + 1] = True
+    return out
+
+
 def _frame_usable(depth, cfg):
     ok = (depth >= cfg.depth_min) & (depth <= cfg.depth_max)
     return float(ok.mean()) >= cfg.min_frame_valid_fraction
@@ -409,14 +444,20 @@ def track_rgbd(colors, depths, K, cfg: RGBDConfig | None = None, name: str = "se
     N = len(depths)
     book = _Bookkeeping(N, cfg.method, cfg, name)
     t0 = time.perf_counter()
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        try:
-            if cfg.method == "frame_to_model":
-                out = _track_frame_to_model(colors, depths, K, cfg, dev, name, book)
-            else:
-                out = _track_hybrid(colors, depths, K, cfg, dev, name, book)
-        except RuntimeError as e:  # an Open3D error outside a registration: stop, do not crash
-            out = book.stop(f"Open3D error at frame {book.current}: {_o3d_message(e)}")
+    threads = o3d.utility.get_max_threads()
+    if cfg.deterministic:
+        o3d.utility.set_max_threads(1)
+    try:
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            try:
+                if cfg.method == "frame_to_model":
+                    out = _track_frame_to_model(colors, depths, K, cfg, dev, name, book)
+                else:
+                    out = _track_hybrid(colors, depths, K, cfg, dev, name, book)
+            except RuntimeError as e:  # an Open3D error outside a registration: stop, do not crash
+                out = book.stop(f"Open3D error at frame {book.current}: {_o3d_message(e)}")
+    finally:
+        o3d.utility.set_max_threads(threads)
     out.timings["total"] = time.perf_counter() - t0
     out.timings["seconds_per_frame"] = out.timings["total"] / N
     n_bad = int((~out.tracked).sum())
@@ -659,29 +700,13 @@ def pose_errors(R, T, R_ref, T_ref, mask=None, with_scale: bool = False, axis_le
     R, T, R_ref, T_ref = (np.asarray(a, np.float64) for a in (R, T, R_ref, T_ref))
     m = np.ones(len(R), bool) if mask is None else np.asarray(mask, bool)
     R, T, R_ref, T_ref = R[m], T[m], R_ref[m], T_ref[m]
-    C, C_ref = camera_centre(R, T), camera_centre(R_ref, T_ref)
-    if axis_length is None:
-        radius = float(np.sqrt(np.mean(np.sum((C_ref - C_ref.mean(0)) ** 2, -1))))
-        step = float(np.mean(np.linalg.norm(np.diff(C_ref, axis=0), axis=-1))) if len(C_ref) > 1 else 0.0
-        axis_length = max(radius, step, 1e-9)
     out = {}
     a0 = align_poses_sim3(R, T, R_ref, T_ref, with_scale=with_scale)
     out.update({f"{k}_centres_only": v for k, v in _errors(a0["R"], a0["T"], R_ref, T_ref).items()
                 if k.endswith(("med_deg", "med"))})
-    if axis_length > 0:
-        # Scale the estimate's axis points with its own scale so that a similarity fit stays consistent.
-        s0 = a0["s"] if with_scale else 1.0
-        src = np.concatenate([C] + [C + (axis_length / s0) * R[:, k] for k in range(3)])
-        dst = np.concatenate([C_ref] + [C_ref + axis_length * R_ref[:, k] for k in range(3)])
-        s, R_a, t = umeyama(src, dst, with_scale=with_scale)
-        R_new = R @ R_a.T
-        T_new = s * T - (R_new @ t[:, None])[..., 0]
-    else:
-        s, R_a, t = a0["s"], a0["R_a"], a0["t"]
-        R_new, T_new = a0["R"], a0["T"]
-    out.update(_errors(R_new, T_new, R_ref, T_ref))
-    out.update({"s": float(s), "R_a": R_a, "t": t})
-    out["axis_length"] = axis_length
+    al = align_poses_axes(R, T, R_ref, T_ref, with_scale=with_scale, axis_length=axis_length)
+    out.update(_errors(al["R"], al["T"], R_ref, T_ref))
+    out.update({"s": float(al["s"]), "R_a": al["R_a"], "t": al["t"], "axis_length": al["axis_length"]})
     return out
 
 

@@ -800,6 +800,13 @@ $defs:
         description: 'Open3D''s edge_prune_threshold: uncertain edges whose line process falls below it
           are dropped.'
         default: 0.25
+      deterministic:
+        type: boolean
+        description: 'Run Open3D single-threaded while tracking (``open3d.utility.set_max_threads(1)``):
+          its multi-threaded reductions change the poses by ~1e-4 from run to run (measured: max |dR|
+          7e-5 on a 12-frame chair, with or without OpenMP limits), single-threaded they are bitwise equal,
+          at 1.4x the time (0.11 vs 0.08 s for those 12 frames at 2 threads).'
+        default: true
   fuse:
     type: object
     additionalProperties: false

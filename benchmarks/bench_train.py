@@ -1,7 +1,8 @@
 """Training and inference throughput of VpDR-Net -> benchmarks/results/train.csv.
 
-Per network config (``toy``: the CI network; ``bench``: a larger one for the bench preset) and
-thread count, in a fresh subprocess each (so ``peak_rss_mb`` is that config's):
+Per preset (``toy``: config.yaml, what CI trains; ``bench``: config.yaml + config/bench.yaml;
+``paper``: + config/paper.yaml, on request) and thread count, in a fresh subprocess each (so
+``peak_rss_mb`` is that preset's):
 
 - ``load_cold`` / ``load_warm``: data loading (vpdr.data.PairBatches: store reads, resize) with the
   frame cache off / after every frame is cached;
@@ -38,16 +39,21 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # see vpdr/cli.py: no spinn
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "benchmarks" / "results" / "train.csv"
 
-# The toy network is the recommended config.yaml model: section. "bench" is our guess at a mid-size
-# network for config/bench.yaml (a quarter of the paper's widths at 120x160).
-CONFIGS = {
-    "toy": {"model": {"depth_channels": [16, 8]}, "batch_size": 8, "steps": 10},
-    "bench": {"model": {"height": 120, "width": 160, "base_width": 32, "blocks": [2, 2, 2],
-                        "hc_channels": 128, "vp_channels": [128, 256, 256], "depth_channels": [64, 32],
-                        "pcl_width": 256, "n_support": 2048, "pcl_points_train": [500, 5000],
-                        "pcl_points_test": 5000},
-              "batch_size": 8, "steps": 4},
-}
+# Presets as the DAG runs them: config.yaml overlaid with the preset file, as `--configfile` does.
+# "paper" (ResNet-50 at 240x320) is for a GPU machine; on CPU pass `--configs paper --steps 2`.
+PRESETS = {"toy": [], "bench": ["config/bench.yaml"], "paper": ["config/paper.yaml"]}
+STEPS = {"toy": 10, "bench": 10, "paper": 2}
+
+
+def preset(name: str) -> dict:
+    """The merged config of a preset: its ``model`` section and ``train.batch_size``."""
+    import yaml
+    from snakemake.utils import update_config
+
+    cfg = yaml.safe_load((REPO / "config.yaml").read_text())
+    for extra in PRESETS[name]:
+        update_config(cfg, yaml.safe_load((REPO / extra).read_text()))
+    return {"model": cfg.get("model", {}), "batch_size": cfg["train"]["batch_size"]}
 
 
 def _timed(fn, n: int):
@@ -67,6 +73,7 @@ def worker(name: str, threads: int, stores: list[str], steps: int) -> list[dict]
     import torch
 
     from vpdr.augment import AugmentConfig
+    from vpdr.config import from_dict
     from vpdr.data import DataConfig, PairBatches
     from vpdr.losses import ScaleTracker
     from vpdr.models import ModelConfig, VpDRNet
@@ -77,8 +84,8 @@ def worker(name: str, threads: int, stores: list[str], steps: int) -> list[dict]
     from vpdr.train.stage2 import stage2_step
 
     torch.set_num_threads(threads)
-    spec = CONFIGS[name]
-    mc = ModelConfig(**spec["model"])
+    spec = preset(name)
+    mc = from_dict(ModelConfig, spec["model"], "model")
     B = spec["batch_size"]
     cfg = TrainConfig(batch_size=B, augment_warmup=0)
     names = [sequence_name(s) for s in stores]
@@ -159,10 +166,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--stores", default=str(REPO / "results/stores/oracle/*/*.zarr"),
                     help="glob of training stores (default: the oracle stores)")
-    ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
+    ap.add_argument("--configs", nargs="+", default=["toy", "bench"], choices=list(PRESETS))
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--steps", type=int, default=None,
-                    help="timed calls per measurement, median reported (default: 10 toy, 4 bench)")
+                    help="timed calls per measurement, median reported (default: STEPS)")
     ap.add_argument("--worker", nargs=2, metavar=("CONFIG", "THREADS"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     stores = sorted(glob.glob(args.stores))
@@ -176,7 +183,7 @@ def main() -> None:
     for name in args.configs:
         for t in args.threads:
             load = os.getloadavg()[0]
-            steps = args.steps or CONFIGS[name]["steps"]
+            steps = args.steps or STEPS[name]
             cmd = [sys.executable, __file__, "--worker", name, str(t), "--steps", str(steps)]
             env = {**os.environ, "BENCH_STORES": json.dumps(stores)}
             r = subprocess.run(cmd, capture_output=True, text=True, env=env)

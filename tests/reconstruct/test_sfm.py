@@ -285,3 +285,42 @@ def test_same_input_gives_identical_poses(tmp_path):
     np.testing.assert_array_equal(a.R, b.R)
     np.testing.assert_array_equal(a.T, b.T)
     np.testing.assert_array_equal(a.points3D, b.points3D)
+
+
+def test_a_colmap_abort_is_a_failed_sequence_not_a_dead_workflow(tmp_path):
+    """COLMAP aborts (SIGABRT, e.g. glog CHECK failures or a failed vocabulary download) kill the
+    process that runs it. A real abort of the real COLMAP child process, sent while it works, must
+    come back as a failed sequence that names the signal; this process lives on."""
+    import os
+    import signal
+    import threading
+    import time
+
+    d = tmp_path / "frames"
+    d.mkdir()
+    rng = np.random.default_rng(0)
+    for i in range(30):  # noise frames: SIFT extraction and matching take seconds
+        seqio.write_rgb(d / seqio.frame_name(i), (rng.random((240, 320, 3)) * 255).astype(np.uint8))
+    work = tmp_path / "work"
+    out = {}
+    t = threading.Thread(target=lambda: out.setdefault("res", run_sfm(d, work, None, SfMConfig())))
+    t.start()
+    job = str(work / "sfm_job.json")
+    child, deadline = None, time.monotonic() + 60
+    while child is None and time.monotonic() < deadline and t.is_alive():
+        for pid in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                cmd = open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")
+            except OSError:
+                continue
+            if b"vpdr.reconstruct.sfm" in cmd and job.encode() in cmd:
+                child = int(pid)
+                break
+        time.sleep(0.05)
+    assert child is not None, "the COLMAP child process was not seen"
+    time.sleep(0.5)  # inside pycolmap by now
+    os.kill(child, signal.SIGABRT)
+    t.join(120)
+    res = out["res"]
+    assert res.status == "failed" and "SIGABRT" in res.reason, res.reason
+    assert res.registered.sum() == 0

@@ -58,3 +58,40 @@ def test_retrieval_finds_the_same_image(rng):
     idx = ExemplarIndex(ims)
     noisy = [np.clip(im.astype(int) + rng.integers(-10, 10, im.shape), 0, 255).astype(np.uint8) for im in ims[:5]]
     np.testing.assert_array_equal(idx.query(noisy), np.arange(5))
+
+
+def test_frame_batches_are_the_stores_frames_with_the_given_poses(tmp_path, rng):
+    """The baselines' batches (read through the frame cache) equal the stores' frames resized by
+    frame_to_input, with the absolute poses passed in, and are a pure function of (seed, step)."""
+    from vpdr.baselines.train import FrameBatches
+    from vpdr.data.pairs import frame_to_input
+    from vpdr.io import SequenceData, open_store, write_store
+
+    N, H, W = 5, 24, 32
+    stores, poses = [], []
+    for k in range(2):
+        R = random_rotation(rng, N)
+        T = rng.normal(size=(N, 3))
+        write_store(tmp_path / f"{k}.zarr", SequenceData(
+            K=np.tile(np.array([[30.0, 0, 15.5], [0, 30.0, 11.5], [0, 0, 1]]), (N, 1, 1)), R=R, T=T,
+            D=rng.uniform(1, 3, (N, H, W)).astype(np.float32), D_conf=rng.uniform(0, 1, (N, H, W)).astype(np.float32),
+            images=rng.integers(0, 255, (N, H, W, 3), dtype=np.uint8), frame_ids=np.arange(N), category="car",
+            sequence=f"s{k}", source="ground-truth", units="metres"))
+        stores.append(tmp_path / f"{k}.zarr")
+        poses.append((random_rotation(rng, N), rng.normal(size=(N, 3))))  # "aligned" poses, not the store's
+    fb = FrameBatches(stores, poses, 12, 16, 6, seed=3, n_steps=4)
+    for step in range(3):
+        b = fb[step]
+        assert b["image"].shape == (6, 3, 12, 16) and b["R"].shape == (6, 3, 3)
+        draw = np.random.default_rng([3, step])
+        for j in range(6):
+            i = int(draw.integers(2))
+            f = int(draw.integers(N))
+            fr = open_store(stores[i]).frame(f)
+            ref = frame_to_input(fr["image"], fr["K"], 12, 16, fr["D"], fr["D_conf"])
+            for key in ("image", "depth", "conf", "K"):
+                assert torch.equal(b[key][j], ref[key]), (step, j, key)
+            np.testing.assert_allclose(b["R"][j].numpy(), poses[i][0][f], atol=1e-6)
+        for key in b:
+            assert torch.equal(b[key], fb[step][key])  # from the cache now: the same batch
+    assert "R" not in FrameBatches(stores, None, 12, 16, 2, seed=0, n_steps=1)[0]  # BerHu: no poses

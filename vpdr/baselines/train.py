@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from vpdr.baselines.vpnet import VPNet, vpnet_loss
-from vpdr.data.pairs import frame_to_input
+from vpdr.data.pairs import DataConfig, PairBatches
 from vpdr.io import open_store
 from vpdr.io import sequence as seqio
 from vpdr.log import progress
@@ -61,14 +61,20 @@ def aligned_poses(store, sim3: dict) -> tuple[np.ndarray, np.ndarray]:
 
 
 class FrameBatches(torch.utils.data.Dataset):
-    """Map-style: item ``step`` is a batch of single frames with absolute poses (seeded by step)."""
+    """Map-style: item ``step`` is a batch of single frames with absolute poses (seeded by step).
 
-    def __init__(self, stores, poses, height, width, batch_size, seed, n_steps):
+    Frames are read through :class:`vpdr.data.PairBatches`' bounded cache of resized frames
+    (``cache_mb``): reading every frame from its Zarr store at each step made the baselines the
+    slowest jobs of the toy DAG (VPNet 0.55-0.85 s per step, mostly store reads).
+    """
+
+    def __init__(self, stores, poses, height, width, batch_size, seed, n_steps, cache_mb: float = 256.0):
         self.stores = [str(s) for s in stores]
         self.poses = poses
         self.h, self.w, self.bs, self.seed, self.n = height, width, batch_size, seed, n_steps
-        self.lengths = [len(open_store(s)) for s in self.stores]
-        self._open: dict = {}
+        self._frames = PairBatches(self.stores, DataConfig(height=height, width=width, cache_mb=cache_mb),
+                                   seed, n_steps)
+        self.lengths = self._frames.n_frames
 
     def __len__(self):
         return self.n
@@ -79,9 +85,7 @@ class FrameBatches(torch.utils.data.Dataset):
         for _ in range(self.bs):
             i = int(rng.integers(len(self.stores)))
             f = int(rng.integers(self.lengths[i]))
-            st = self._open.setdefault(i, open_store(self.stores[i]))
-            fr = st.frame(f)
-            x = frame_to_input(fr["image"], fr["K"], self.h, self.w, fr["D"], fr["D_conf"])
+            x = {k: v for k, v in self._frames.frame_input(i, f).items() if k not in ("R", "T")}
             if self.poses is not None:
                 x["R"] = torch.from_numpy(self.poses[i][0][f]).float()
                 x["T"] = torch.from_numpy(self.poses[i][1][f]).float()

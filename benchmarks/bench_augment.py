@@ -27,7 +27,6 @@ comparable at similar load.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import platform
 import tempfile
@@ -36,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _bench import write_csv  # benchmarks/ is on sys.path when run as a script
 
 from vpdr.augment import AugmentConfig, augment_batch, sample_perturbation, scene_centre_depth, warp
 from vpdr.data.pairs import frame_to_input
@@ -226,15 +226,7 @@ def main(argv=None) -> None:
     rows = speed_rows(seq, dev, args.repeats, not args.no_paper_model, common)
     if not args.no_quality:
         rows += quality_rows(seq, common) + hole_rows(seq, common)
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(args.out, rows)
 
 
 if __name__ == "__main__":

@@ -16,13 +16,11 @@ on a shared machine are only comparable at similar load.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import platform
-import time
-from pathlib import Path
 
 import numpy as np
+from _bench import median_time, write_csv  # benchmarks/ is on sys.path when run as a script
 
 from vpdr.metrics import d_pcl
 
@@ -58,15 +56,6 @@ def make_clouds(n_gt: int, n_pred: int, seed: int = 0):
     return C, C_hat
 
 
-def timed(fn, repeats: int):
-    times, value = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        value = fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)), value
-
-
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="benchmarks/results/metrics.csv")
@@ -76,8 +65,8 @@ def main(argv=None) -> None:
     ap.add_argument("--chunk", type=int, default=256, help="GT points per brute-force block")
     args = ap.parse_args(argv)
     C, C_hat = make_clouds(args.n_gt, args.n_pred)
-    t_bf, v_bf = timed(lambda: brute_force_d_pcl(C, C_hat, args.chunk), args.repeats)
-    t_kd, v_kd = timed(lambda: d_pcl(C, C_hat), args.repeats)
+    t_bf, v_bf = median_time(lambda: brute_force_d_pcl(C, C_hat, args.chunk), args.repeats)
+    t_kd, v_kd = median_time(lambda: d_pcl(C, C_hat), args.repeats)
     common = {"n_gt": args.n_gt, "n_pred": args.n_pred, "repeats": args.repeats, "cpu_count": os.cpu_count(),
               "machine": platform.machine(), "numpy": np.__version__}
     rows = [
@@ -87,14 +76,8 @@ def main(argv=None) -> None:
          "ratio_vs_brute_force": round(t_kd / t_bf, 5), "d_pcl": v_kd, "max_abs_diff": abs(v_kd - v_bf),
          "load_1min": load_1min()},
     ]
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    keys = ["n_gt", "n_pred", "method", "seconds", "ratio_vs_brute_force", "d_pcl", "max_abs_diff", "repeats",
-            "load_1min", "cpu_count", "machine", "numpy"]
-    with open(out, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(args.out, rows, ["n_gt", "n_pred", "method", "seconds", "ratio_vs_brute_force", "d_pcl", "max_abs_diff",
+                               "repeats", "load_1min", "cpu_count", "machine", "numpy"])
 
 
 if __name__ == "__main__":

@@ -21,15 +21,14 @@ output equals the 1-worker output bitwise. The 1-minute load average is recorded
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import os
 import platform
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from _bench import median_time, write_csv  # benchmarks/ is on sys.path when run as a script
 
 from vpdr.evaluate.run import EvalConfig, cloud_metrics
 from vpdr.geometry import depth_to_points, invert_pose
@@ -56,15 +55,6 @@ def _sparse_points(K, R, T, depth, every=6, rng=None):
         X = depth_to_points(depth[i], K[i])[::every, ::every][depth[i][::every, ::every] > 0]
         pts.append(X @ Rc[i].T + Tc[i])
     return np.concatenate(pts)
-
-
-def _time(fn, repeats):
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)), out
 
 
 def _same(a, b) -> bool:
@@ -99,21 +89,15 @@ def main(argv=None) -> None:
     }
     rows = []
     for name, run in stages.items():
-        t1, ref = _time(lambda run=run: run(1), args.repeats)
+        t1, ref = median_time(lambda run=run: run(1), args.repeats)
         for w in (1, 2):
-            t, out = (t1, ref) if w == 1 else _time(lambda run=run, w=w: run(w), args.repeats)
+            t, out = (t1, ref) if w == 1 else median_time(lambda run=run, w=w: run(w), args.repeats)
             rows.append({"stage": name, "workers": w, "seconds": round(t, 3), "speedup_vs_1": round(t1 / t, 2),
                          "same_output": _same(out, ref), "frames": args.frames, "images": args.images,
                          "load_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
                          "machine": platform.machine()})
             print(rows[-1], flush=True)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    print(f"wrote {out}")
+    print(f"wrote {write_csv(args.out, rows)}")
 
 
 if __name__ == "__main__":

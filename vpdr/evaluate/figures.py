@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from vpdr.evaluate.predictions import vpdr_outputs
-from vpdr.evaluate.run import EvalConfig
+from vpdr.evaluate.run import EvalConfig, _subsample
 from vpdr.evaluate.testsets import TestSet, load_heldout_sequences, load_single_image
 from vpdr.geometry import project, transform_points
 from vpdr.metrics import absolute_pose_errors, adjust_poses, fit_global_similarity, zeta_scale
@@ -62,10 +62,6 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def _subsample(P: np.ndarray, n: int, rng) -> np.ndarray:
-    return P if len(P) <= n else P[rng.choice(len(P), n, replace=False)]
 
 
 def _check_len(name: str, x, n: int) -> None:

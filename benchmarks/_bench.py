@@ -1,0 +1,35 @@
+"""Shared helpers of the benchmark scripts (timing and CSV output); imported as ``from _bench import ...``
+when a benchmark runs as ``python benchmarks/<name>.py``."""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def median_time(fn, repeats: int):
+    """(median wall seconds over ``repeats`` calls of ``fn()``, the last call's return value)."""
+    times, value = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        value = fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), value
+
+
+def write_csv(path, rows: list[dict], keys: list[str] | None = None) -> Path:
+    """Write ``rows`` with columns ``keys`` (default: every key, in first-seen order)."""
+    if keys is None:
+        keys = []
+        for r in rows:
+            keys += [k for k in r if k not in keys]
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    return out

@@ -10,11 +10,14 @@ Every capture goes through the user's path: :func:`vpdr.ingest.ingest_sequence` 
 tracking (:func:`track_rgbd`), then the errors after the best Sim(3) (SfM) or rigid (RGBD)
 alignment to the reference. Rows (``case`` column):
 
-- ``templeSR_sfm``: Middlebury templeSR, 16 photos, fixed calibration, ``max_step_ratio = inf``
-  (a photo ring is not a video). Targets: >= 15/16, < 1 deg, < 1% of the ring radius.
+- ``templeSR_sfm``: Middlebury templeSR, 16 photos, fixed calibration, default checks.
+  Targets: >= 15/16, < 1 deg, < 1% of the ring radius.
 - ``redkitchen_rgbd_<method>``: 7-Scenes RedKitchen frames 0..F-1. Targets: < 1.5 deg, < 3 cm.
 - ``redkitchen_sfm`` (``--sfm-7scenes``): the colour frames alone through SfM with the nominal K.
   Targets: >= 90% registered, < 2 deg (after Sim(3)).
+
+Every row also says whether the default ground-truth-free checks keep the sequence (``status``,
+``gate``): SfM's ``link_ratio`` (weakest consecutive pair), RGBD's ``min_frame_agreement``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from vpdr.geometry import align_poses_sim3, camera_centre, geodesic_angle
 from vpdr.ingest import ingest_sequence
 from vpdr.io import sequence as seqio
 from vpdr.reconstruct.pipeline import IMAGES, extract_sequence_frames, read_depth_frames
+from vpdr.reconstruct.quality import QualityConfig, compute_quality, frame_agreement, gate
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -83,7 +87,7 @@ def _subset(src: Path, dst: Path, n: int) -> Path:
     return dst
 
 
-def run_sfm_case(case, seq, gt, work, threads, step_ratio=float("inf"), axis_length=None) -> dict:
+def run_sfm_case(case, seq, gt, work, threads, axis_length=None) -> dict:
     from vpdr.reconstruct.sfm import SfMConfig, run_sfm
 
     df = extract_sequence_frames(
@@ -92,7 +96,7 @@ def run_sfm_case(case, seq, gt, work, threads, step_ratio=float("inf"), axis_len
     K = np.asarray(df.attrs["K"])
     t0 = time.perf_counter()
     res = run_sfm(
-        work / "frames" / IMAGES, work / "sfm", K, SfMConfig(max_step_ratio=step_ratio, threads=threads)
+        work / "frames" / IMAGES, work / "sfm", K, SfMConfig(threads=threads)
     )
     wall = time.perf_counter() - t0
     g = seqio.read_cameras(gt / seqio.CAMERAS)
@@ -106,6 +110,7 @@ def run_sfm_case(case, seq, gt, work, threads, step_ratio=float("inf"), axis_len
         "reason": res.reason,
         "seconds": wall,
         "step_ratio": res.step_ratio,
+        "link_ratio": res.link_ratio,
     }
     if reg.sum() >= 3:
         row.update(
@@ -132,6 +137,8 @@ def run_rgbd_case(case, seq, gt, work, method) -> dict:
     wall = time.perf_counter() - t0
     g = seqio.read_cameras(gt / seqio.CAMERAS)
     ok = np.asarray(res.tracked, bool)
+    q = compute_quality(len(ok), res.R[ok], res.T[ok], kept[ok], D_conf=depths[ok] > 0,
+                        agreement=frame_agreement(depths[ok], K, res.R[ok], res.T[ok], images[ok]))
     row = {
         "case": case,
         "method": method,
@@ -140,6 +147,9 @@ def run_rgbd_case(case, seq, gt, work, method) -> dict:
         "status": res.status,
         "reason": res.reason,
         "seconds": wall,
+        "min_frame_agreement": q.get("min_frame_agreement", float("nan")),
+        "path_instability": q["path_instability"],
+        "gate": "|".join(gate(q, QualityConfig())),
     }
     if ok.sum() >= 3:
         view = float(np.median(depths[depths > 0]))  # one viewing distance along each camera axis
@@ -197,8 +207,12 @@ def main(argv=None) -> None:
         "rot_err_med_deg_centres_only",
         "path_radius",
         "step_ratio",
+        "link_ratio",
+        "min_frame_agreement",
+        "path_instability",
         "status",
         "reason",
+        "gate",
         "seconds",
         "load1",
     ]

@@ -29,8 +29,9 @@ def test_templeSR_sfm_meets_target(shared_data, tmp_path):
     df = extract_sequence_frames(tmp_path / "seq", "rgb", tmp_path / "frames", ALL)
     K = np.asarray(df.attrs["K"])
     np.testing.assert_allclose(K, [[1520.4, 0, 302.32], [0, 1525.9, 246.87], [0, 0, 1]])
-    # a photo ring is not a video: the camera-jump check does not apply (SfMConfig.max_step_ratio)
-    res = run_sfm(tmp_path / "frames" / IMAGES, tmp_path / "work", K, SfMConfig(max_step_ratio=float("inf")))
+    # every default: a photo ring's uneven steps (step ratio 5.0) are not mistaken for a wrong model
+    res = run_sfm(tmp_path / "frames" / IMAGES, tmp_path / "work", K, SfMConfig())
+    assert res.ok and res.link_ratio > 0.2, (res.reason, res.link_ratio)
     assert res.ok, res.reason
     reg = res.registered
     assert reg.sum() >= 15
@@ -92,3 +93,32 @@ def test_7scenes_rgbd_tracking_meets_target(kitchen):
     )
     assert e["rot_med_deg"] < 1.5, e["rot_med_deg"]
     assert e["centre_med"] < 0.03, e["centre_med"]
+    # the default quality gate keeps this good hand-held track (the reference path itself is uneven)
+    from vpdr.reconstruct.quality import QualityConfig, compute_quality, frame_agreement, gate
+
+    agreement = frame_agreement(depths, K, res.R, res.T, images)
+    q = compute_quality(len(kept), res.R, res.T, kept, D_conf=depths > 0, agreement=agreement)
+    assert gate(q, QualityConfig()) == ("ok", ""), q
+    assert q["min_frame_agreement"] > 0.6, q["min_frame_agreement"]
+
+
+@pytest.mark.slow
+def test_7scenes_colour_sfm_passes_the_default_checks(kitchen):
+    """Hand-held video through SfM with every default: registered, accurate, and not reported as a
+    wrong model (the earlier camera-step check called its uneven path a jump)."""
+    from vpdr.reconstruct.quality import QualityConfig, compute_quality, gate
+    from vpdr.reconstruct.rgbd import pose_errors
+    from vpdr.reconstruct.sfm import SfMConfig, run_sfm
+
+    root = kitchen["root"]
+    df = extract_sequence_frames(root / "seq", "rgb", root / "frames_rgb", ALL)
+    res = run_sfm(root / "frames_rgb" / IMAGES, root / "sfm", np.asarray(df.attrs["K"]), SfMConfig(threads=2))
+    assert res.ok, res.reason
+    reg = res.registered
+    assert reg.mean() >= 0.9 and res.link_ratio > 0.2, (reg.mean(), res.link_ratio)
+    gt = seqio.read_cameras(root / "gt" / "cameras.npz")
+    e = pose_errors(res.R[reg], res.T[reg], gt["R"][reg], gt["T"][reg], with_scale=True, axis_length=1.5)
+    assert e["rot_med_deg"] < 2.0, e["rot_med_deg"]
+    q = compute_quality(len(reg), res.R[reg], res.T[reg], np.flatnonzero(reg), points_per_image=res.n_points3D[reg],
+                        reprojection_error=res.mean_reprojection_error)
+    assert gate(q, QualityConfig()) == ("ok", ""), q

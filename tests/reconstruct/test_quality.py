@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from vpdr.geometry import compose_poses, look_at, random_rotation, so3_exp
+from vpdr.geometry import compose_poses, invert_pose, look_at, random_rotation, so3_exp
 from vpdr.reconstruct.quality import (
     QualityConfig,
     compute_quality,
@@ -54,3 +54,59 @@ def test_errors_against_ground_truth_after_sim3(rng):
     assert e["rot_err_med_deg"] < 1e-6
     assert e["centre_err_med_rel"] < 1e-6
     assert e["alignment_scale"] == pytest.approx(1 / lam)
+
+
+@pytest.fixture(scope="module")
+def chair_rgbd(tmp_path_factory):
+    """A synthetic RGBD chair (sensor depth with noise and holes) and its true cameras."""
+    synth = pytest.importorskip("vpdr.synth", reason="vpdr.synth (the generator) is not available")
+    from vpdr.io import sequence as seqio
+
+    root = tmp_path_factory.mktemp("chair_rgbd")
+    cfg = synth.SynthConfig(height=120, width=160, n_frames=(20, 20), arc_deg=(90.0, 90.0), gt_points=2000)
+    synth.generate_sequence("chair", 0, root / "seq", root / "gt", cfg, seed=0)
+    K = seqio.read_intrinsics(root / "seq" / seqio.INTRINSICS)["K"]
+    D = np.stack([seqio.read_depth_png(f) for f in seqio.list_frames(root / "seq" / seqio.DEPTH_DIR)])
+    images = np.stack([seqio.read_rgb(f) for f in seqio.list_frames(root / "seq" / seqio.RGB_DIR)])
+    cams = seqio.read_cameras(root / "gt" / seqio.CAMERAS)
+    return D, K, cams["R"], cams["T"], images
+
+
+def test_frame_agreement_is_high_on_a_true_path_and_drops_where_the_path_breaks(chair_rgbd):
+    from vpdr.reconstruct.quality import frame_agreement
+
+    D, K, R, T, images = chair_rgbd
+    # a frame agrees with itself exactly
+    same = frame_agreement(D[[3, 3]], K, R[[3, 3]], T[[3, 3]], images[[3, 3]])
+    assert same[0] == 1.0
+    good = frame_agreement(D, K, R, T, images)
+    assert good.shape == (len(D) - 1,) and good.min() > 0.7, good.min()
+    # a rigid break (a tracker settling in a wrong minimum): from frame k on every camera is
+    # g_u h with h = g_k^-1 P g_k, P a 3-degree pan, so camera k is panned and the path after it
+    # keeps its shape
+    k = len(R) // 2
+    P = so3_exp(np.radians(3.0) * np.array([0.0, 1.0, 0.0]))
+    Rk_inv, Tk_inv = invert_pose(R[k], T[k])
+    Rh, Th = compose_poses(Rk_inv, Tk_inv, *compose_poses(P, np.zeros(3), R[k], T[k]))
+    Rb, Tb = R.copy(), T.copy()
+    Rb[k:], Tb[k:] = compose_poses(R[k:], T[k:], Rh, Th)
+    bad = frame_agreement(D, K, Rb, Tb, images)
+    assert bad[k - 1] < 0.5, bad[k - 1]
+    assert np.allclose(np.delete(bad, k - 1), np.delete(good, k - 1))  # only the break changed
+    q = compute_quality(len(R), Rb, Tb, np.arange(len(R)) * 2, agreement=bad)
+    status, reason = gate(q, QualityConfig())
+    assert status == "excluded" and f"frames {2 * (k - 1)}-{2 * k} agree on only" in reason
+    assert gate(compute_quality(len(R), R, T, np.arange(len(R)), agreement=good), QualityConfig()) == ("ok", "")
+    with pytest.raises(ValueError, match="frame_agreement"):
+        frame_agreement(D, K, R[:-1], T, images)
+
+
+def test_an_uneven_but_true_path_is_not_excluded_by_default():
+    """Hand-held captures are uneven (RedKitchen's reference path: instability 4.1): reported, not gated."""
+    R, T = circle()
+    keep = np.r_[0:20, 24:40]  # one step 4x the others: the camera sped up (numbered as consecutive)
+    q = compute_quality(len(keep), R[keep], T[keep], np.arange(len(keep)), points_per_image=np.full(len(keep), 100.0))
+    assert q["path_instability"] > 2.0
+    assert gate(q, QualityConfig()) == ("ok", "")
+    status, reason = gate(q, QualityConfig(max_path_instability=0.5))
+    assert status == "excluded" and "camera path instability" in reason

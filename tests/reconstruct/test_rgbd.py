@@ -140,6 +140,16 @@ def test_frame_without_depth_is_predicted(chair):
     assert e["rot_med_deg"] < 2.0
 
 
+@pytest.mark.parametrize("method", ["hybrid", "frame_to_model"])
+def test_time_limit_keeps_what_was_tracked(chair, method):
+    """A run out of time stops with the reason and keeps the frames tracked before (here: none
+    after the first, with a zero limit)."""
+    colors, depths = chair["colors"][:6], chair["depths"][:6]
+    res = track_rgbd(colors, depths, chair["K"], RGBDConfig(method=method, timeout_s=0.0), name="slow")
+    assert res.status == "stopped" and "RGBDConfig.timeout_s = 0 s at frame 1" in res.reason
+    assert res.tracked[0] and not res.tracked[1:].any()
+
+
 def _tiny_sequence(n=3, H=24, W=32, depth=1.5):
     rng = np.random.default_rng(0)
     colors = rng.integers(0, 255, (n, H, W, 3), dtype=np.uint8)

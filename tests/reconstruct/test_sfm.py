@@ -14,7 +14,7 @@ import pytest
 from vpdr.frames import FramesConfig, extract_frames
 from vpdr.geometry import align_poses_sim3, camera_centre, geodesic_angle, intrinsics_matrix, look_at
 from vpdr.io import sequence as seqio
-from vpdr.reconstruct.sfm import SfMConfig, _diagnose, _step_ratio, run_sfm, sequential_pairs
+from vpdr.reconstruct.sfm import SfMConfig, _diagnose, _step_ratio, link_ratio, run_sfm, sequential_pairs
 
 # ------------------------------------------------------------------------------------------------
 # helpers
@@ -102,7 +102,7 @@ def test_step_ratio_and_diagnosis_catch_a_jumping_path():
     Rb, Tb = look_at(eye_bad, np.zeros((n, 3)))
     ratio = _step_ratio(Rb, Tb, reg, sf)
     assert ratio > 1.7
-    cfg = SfMConfig()
+    cfg = SfMConfig(max_step_ratio=1.5)  # off by default (SfMConfig): the check itself still works
     res = {"registered": reg, "step_ratio": ratio, "points_per_image": 100.0}
     assert "camera path jumps" in _diagnose(res, cfg, "")
     res = {"registered": reg, "step_ratio": 1.05, "points_per_image": 6.0}
@@ -111,6 +111,49 @@ def test_step_ratio_and_diagnosis_catch_a_jumping_path():
            "points_per_image": 50.0}
     assert "registered only 2 of 24" in _diagnose(res, cfg, "No good initial image pair found")
     assert _diagnose({"registered": reg, "step_ratio": 1.05, "points_per_image": 50.0}, cfg, "") == ""
+
+
+def test_link_ratio_skips_unmatched_pairs_and_finds_the_weakest():
+    shared = np.array([300, 5, 200, 0])
+    inliers = np.array([400, 250, 210, 3])  # the last pair has too few matches to count
+    assert link_ratio(shared, inliers, 15) == (pytest.approx(0.02), 1)
+    r, k = link_ratio(np.array([0]), np.array([0]), 15)
+    assert np.isnan(r) and k == -1
+
+
+# weakly textured, 12-14 frames 25-30 deg apart, 120x160, estimated intrinsics: a setting where the
+# global mapper returns wrong models without failing (seeds 0..9: 5 wrong by 14-123 deg)
+HARSH = dict(n_frames=(12, 14), max_step_deg=0, height=120, width=160, texture_scales=(2.0, 6.0, 12.0),
+             gt_points=2000)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, wrong", [(9, True), (4, False)])
+def test_link_check_catches_a_wrong_model_the_step_ratio_misses(tmp_path, seed, wrong):
+    """Seed 9: all 14 frames registered, 14 deg median rotation error, yet an even path (step ratio
+    1.06: the old check passed it). Its first two frames share 3% as many 3D points as verified
+    matches. Seed 4: 0.6 deg, weakest link 0.28, kept."""
+    synth = pytest.importorskip("vpdr.synth", reason="vpdr.synth (the generator) is not available")
+    synth.generate_sequence("car", seed, tmp_path / "seq", tmp_path / "gt", synth.SynthConfig(**HARSH), seed=seed)
+    intr = seqio.read_intrinsics(tmp_path / "seq" / seqio.INTRINSICS)
+    extract_frames(tmp_path / "seq" / seqio.VIDEO, tmp_path / "images", intr,
+                   FramesConfig(max_frames=None, select_sharpest=False))
+    res = run_sfm(tmp_path / "images", tmp_path / "sfm", None, SfMConfig(threads=2))
+    cams = seqio.read_cameras(tmp_path / "gt" / seqio.CAMERAS)
+    m = res.registered
+    assert m.sum() >= 12
+    C = camera_centre(cams["R"], cams["T"])
+    radius = float(np.median(np.linalg.norm(C - C.mean(0), axis=1)))
+    rot, _, _ = pose_errors(res, cams["R"], cams["T"], radius)
+    assert len(res.link_shared) == len(res.link_inliers) == m.sum() - 1
+    if wrong:
+        assert rot > 10.0 and res.step_ratio < 1.5, (rot, res.step_ratio)
+        assert not res.ok and "the model breaks between frames" in res.reason
+        assert res.link_ratio < 0.1
+    else:
+        assert rot < 1.5, rot
+        assert res.ok, res.reason
+        assert res.link_ratio > 0.2
 
 
 def test_invalid_input_raises_value_error(tmp_path):
@@ -188,7 +231,7 @@ def temple(shared_data, tmp_path_factory):
 
 # templeSR is a set of photos, not a video: consecutive file names are not consecutive views, so
 # the camera-step check does not apply (its ground truth has a step ratio of 5.0).
-TEMPLE_CFG = dict(max_step_ratio=float("inf"), threads=1)
+TEMPLE_CFG = dict(threads=1)
 
 
 @pytest.fixture(scope="module")

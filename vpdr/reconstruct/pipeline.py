@@ -21,7 +21,13 @@ import pandas as pd
 from vpdr.frames import FramesConfig, extract_frames, read_frame_index
 from vpdr.io import SequenceData, open_store, write_store
 from vpdr.io import sequence as seqio
-from vpdr.reconstruct.quality import QualityConfig, compute_quality, errors_against_ground_truth, gate
+from vpdr.reconstruct.quality import (
+    QualityConfig,
+    compute_quality,
+    errors_against_ground_truth,
+    frame_agreement,
+    gate,
+)
 
 log = logging.getLogger(__name__)
 
@@ -123,6 +129,8 @@ def reconstruct_rgb(frames_dir, store_path, work_dir, category: str, sequence: s
     q = compute_quality(N, res.R[reg], res.T[reg], source_frames[reg],
                         points_per_image=res.n_points3D[reg] if reg.any() else None,
                         reprojection_error=res.mean_reprojection_error, n_models=res.n_models)
+    q.update(link_ratio=res.link_ratio, weakest_link="-".join(res.weakest_link),
+             step_ratio=res.step_ratio)
     q.update(method="colmap", mapper=res.mapper, matching=res.matching, sfm_status=res.status,
              other_model_sizes=list(res.other_model_sizes), timings=res.timings)
     if not res.ok or reg.sum() < 2:
@@ -195,7 +203,8 @@ def reconstruct_rgbd(seq_dir, frames_dir, store_path, category: str, sequence: s
         log.warning("%s: %s", name, gap_note)
     else:
         gap_note = ""
-    q = compute_quality(N, res.R[ok], res.T[ok], source_frames[ok], D_conf=(depths[ok] > 0))
+    agreement = frame_agreement(depths[ok], K, res.R[ok], res.T[ok], images[ok]) if ok.sum() >= 2 else None
+    q = compute_quality(N, res.R[ok], res.T[ok], source_frames[ok], D_conf=(depths[ok] > 0), agreement=agreement)
     q.update(method="kinectfusion", tracker=res.method, rgbd_status=res.status, timings=res.timings,
              loop_closures=len(res.loop_closures))
     if res.status != "ok" and ok.sum() < 2:

@@ -1,9 +1,13 @@
 """Quality gate of a reconstructed sequence: figures that need no ground truth, a pass/exclude
 decision with a stated reason, and (synthetic data) errors against the ground truth.
 
-The ground-truth-free checks are the ones that caught every garbage COLMAP model on these
-machines (FACTS.md): the camera-path instability of Sedaghat & Brox -- (max - median) / mean of
-consecutive camera steps -- and the number of 3D points per registered image.
+Ground-truth-free checks: the registered fraction, SfM's 3D points per registered image and
+reprojection error (SfM's own check of its model, the link ratio, is in
+:mod:`vpdr.reconstruct.sfm`), depth coverage, and for RGBD tracking the agreement of consecutive
+frames at the tracked poses (:func:`frame_agreement`). The camera-path instability of Sedaghat &
+Brox -- (max - median) / mean of consecutive camera steps -- is reported but not checked by
+default: real hand-held captures are uneven (RedKitchen: 4.1 on its reference path, 1.5 on its
+good SfM model), while a wrong model can be even.
 """
 
 from __future__ import annotations
@@ -21,7 +25,12 @@ class QualityConfig:
 
     min_registered_fraction: float = 0.8  # registered / input frames
     max_reprojection_error_px: float = 2.0  # mean SfM reprojection error
-    max_path_instability: float = 0.5  # (max - median) / mean of per-source-frame camera steps
+    # (max - median) / mean of per-source-frame camera steps: off by default (see the module doc);
+    # 0.5 suits an even turntable-like capture
+    max_path_instability: float = float("inf")
+    # RGBD: min over consecutive frames of frame_agreement (good tracks 0.81-0.83 on the synthetic
+    # chair, 0.65 on RedKitchen's reference path; a 3-degree pose break 0.43-0.44 / 0.24)
+    min_frame_agreement: float = 0.5
     min_points_per_image: float = 15.0  # SfM 3D points per registered image (good >= 21, garbage <= 8.3)
     min_depth_coverage: float = 0.2  # mean fraction of pixels with valid depth
     min_frames: int = 5  # fewer usable frames than this cannot train a Siamese pair sampler
@@ -51,13 +60,71 @@ def path_instability(R: np.ndarray, T: np.ndarray, frame_ids: np.ndarray) -> flo
     return float((steps.max() - np.median(steps)) / mean)
 
 
+def frame_agreement(D: np.ndarray, K: np.ndarray, R: np.ndarray, T: np.ndarray, images: np.ndarray,
+                    stride: int = 4, depth_tol: float = 0.03, depth_tol_abs: float = 0.01,
+                    grey_tol: float = 20.0, min_points: int = 50) -> np.ndarray:
+    """How well each frame agrees with the previous one at the given poses (RGBD, metres).
+
+    The depth pixels of frame j (every ``stride``-th row and column) are moved into frame
+    i = j - 1 with the relative pose g_i g_j^-1 and projected; a point agrees when frame i's depth
+    there is within ``max(depth_tol_abs, depth_tol * depth)`` of the point's depth and its grey
+    level within ``grey_tol`` of the point's own. The score is the agreeing fraction of the points
+    that land in frame i on valid depth. A wrong pose misplaces every point by the same motion:
+    depth alone hardly notices a camera sliding along a floor or a wall, the texture does. (Written
+    here: Open3D's ``evaluate_registration`` scores point-to-point geometry only.)
+
+    Args:
+        D: (N, H, W) depth (0 = none), K: (3, 3), R: (N, 3, 3), T: (N, 3) world-to-camera poses
+            of consecutive frames, images: (N, H, W, 3) uint8 RGB.
+
+    Returns:
+        (N - 1,) agreement in [0, 1] of frame j with frame j - 1; NaN where fewer than
+        ``min_points`` points land on valid depth (no evidence).
+    """
+    import cv2
+
+    from vpdr.geometry import depth_to_points, project, relative_pose, transform_points
+
+    D = np.asarray(D, np.float64)
+    N, H, W = D.shape
+    if np.shape(images)[:3] != (N, H, W) or np.shape(R) != (N, 3, 3) or np.shape(T) != (N, 3):
+        raise ValueError(f"frame_agreement: expected D (N, H, W), images (N, H, W, 3), R (N, 3, 3), T (N, 3); "
+                         f"got {D.shape}, {np.shape(images)}, {np.shape(R)}, {np.shape(T)}")
+    grey = np.stack([cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_RGB2GRAY) for im in images]).astype(np.float64)
+    out = np.full(max(N - 1, 0), np.nan)
+    for j in range(1, N):
+        i = j - 1
+        X = depth_to_points(D[j], K)[::stride, ::stride].reshape(-1, 3)
+        gj = grey[j, ::stride, ::stride].reshape(-1)
+        keep = X[:, 2] > 0
+        X, gj = X[keep], gj[keep]
+        Rr, Tr = relative_pose(R[j], T[j], R[i], T[i])
+        Xi = transform_points(Rr, Tr, X)
+        uv, z = project(K, Xi)
+        front = z > 1e-6
+        u = np.full(len(z), -1)
+        v = np.full(len(z), -1)
+        u[front] = np.round(uv[front, 0])
+        v[front] = np.round(uv[front, 1])
+        land = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        d = D[i, v[land], u[land]]
+        valid = d > 0
+        if valid.sum() < min_points:
+            continue
+        zl, dl = z[land][valid], d[valid]
+        agree = (np.abs(zl - dl) < np.maximum(depth_tol_abs, depth_tol * dl)) & (
+            np.abs(grey[i, v[land][valid], u[land][valid]] - gj[land][valid]) < grey_tol)
+        out[i] = float(agree.mean())
+    return out
+
+
 def path_radius(C: np.ndarray) -> float:
     """Median distance of camera centres (N, 3) from their centroid: the walk-around radius."""
     return float(np.median(np.linalg.norm(C - C.mean(0), axis=1)))
 
 
 def compute_quality(n_input_frames: int, R, T, frame_ids, D_conf=None, points_per_image=None,
-                    reprojection_error=None, n_models=None) -> dict:
+                    reprojection_error=None, n_models=None, agreement=None) -> dict:
     """Ground-truth-free quality figures of a reconstruction.
 
     Args:
@@ -67,6 +134,7 @@ def compute_quality(n_input_frames: int, R, T, frame_ids, D_conf=None, points_pe
         points_per_image: optional (N,) SfM 3D points seen by each registered image.
         reprojection_error: optional mean reprojection error in pixels.
         n_models: optional number of models SfM returned.
+        agreement: optional (N - 1,) :func:`frame_agreement` of consecutive registered frames.
     """
     N = len(R)
     q = {
@@ -83,6 +151,11 @@ def compute_quality(n_input_frames: int, R, T, frame_ids, D_conf=None, points_pe
         q["reprojection_error_px"] = float(reprojection_error)
     if n_models is not None:
         q["n_models"] = int(n_models)
+    if agreement is not None and np.isfinite(agreement).any():
+        k = int(np.nanargmin(agreement))
+        f = np.sort(np.asarray(frame_ids))
+        q["min_frame_agreement"] = float(agreement[k])
+        q["weakest_frames"] = f"{int(f[k])}-{int(f[k + 1])}"
     return q
 
 
@@ -115,6 +188,11 @@ def gate(q: dict, cfg: QualityConfig, failure: str | None = None) -> tuple[str, 
         e = q["reprojection_error_px"]
         check(e > cfg.max_reprojection_error_px,
               f"reprojection error {e:.2f} px > {cfg.max_reprojection_error_px}")
+    if "min_frame_agreement" in q:
+        a = q["min_frame_agreement"]
+        check(a < cfg.min_frame_agreement,
+              f"frames {q.get('weakest_frames', '?')} agree on only {a:.0%} of their depth and colour at the "
+              f"tracked poses (< {cfg.min_frame_agreement:.0%}): the path breaks there")
     if "depth_coverage" in q:
         c = q["depth_coverage"]
         check(c < cfg.min_depth_coverage, f"depth coverage {c:.2f} < {cfg.min_depth_coverage}")

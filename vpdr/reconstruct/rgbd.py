@@ -135,6 +135,10 @@ class RGBDConfig:
     """Correspondence distance (metres) for the edges' information matrices."""
     pose_graph_edge_prune: float = 0.25
     """Open3D's edge_prune_threshold: uncertain edges whose line process falls below it are dropped."""
+    timeout_s: float = 3600.0
+    """Wall-clock limit of the tracking: when it runs out, the frames tracked so far are kept and
+    the sequence is reported "stopped" (a job must not hang on bad input: 16 frames at 60x80 with
+    20-degree steps ran > 24 CPU-minutes of failing registrations and fallbacks)."""
     deterministic: bool = True
     """Run Open3D single-threaded while tracking (``open3d.utility.set_max_threads(1)``): its
     multi-threaded reductions change the poses by ~1e-4 from run to run (measured: max |dR| 7e-5 on
@@ -482,6 +486,13 @@ class _Bookkeeping:
         self.failed: list[int] = []
         self.status, self.reason = "ok", ""
         self.current = 0  # frame being processed (for error messages)
+        self.deadline = time.perf_counter() + cfg.timeout_s
+
+    def out_of_time(self) -> bool:
+        return time.perf_counter() > self.deadline
+
+    def timeout(self):
+        return self.stop(f"tracking exceeded RGBDConfig.timeout_s = {self.cfg.timeout_s:g} s at frame {self.current}")
 
     def success(self, i, P, fit, rmse, used):
         self.P[i], self.fitness[i], self.rmse[i], self.used[i] = P, fit, rmse, used
@@ -534,6 +545,8 @@ def _track_frame_to_model(colors, depths, K, cfg, dev, name, book):
     t0 = time.perf_counter()
     for i in tqdm(range(1, N), desc=f"{name}: frame-to-model", disable=not sys.stderr.isatty()):
         book.current = i
+        if book.out_of_time():
+            return book.timeout()
         if not _frame_usable(depths[i], cfg):
             if book.failure(i, "too few valid depth pixels"):
                 break
@@ -574,6 +587,8 @@ def _track_hybrid(colors, depths, K, cfg, dev, name, book):
     t0 = time.perf_counter()
     for i in tqdm(range(1, N), desc=f"{name}: hybrid odometry", disable=not sys.stderr.isatty()):
         book.current = i
+        if book.out_of_time():
+            return book.timeout()
         kf = keyframes[-1]
         if not _frame_usable(depths[i], cfg):
             if book.failure(i, "too few valid depth pixels"):
@@ -636,6 +651,9 @@ def _loop_closures(odo, book, keyframes, edges, cfg):
     for a_i, a in enumerate(kfs):
         for b_i in range(a_i + cfg.loop_min_gap, len(kfs)):
             b = kfs[b_i]
+            if book.out_of_time():  # keep the odometry poses and the loops found so far
+                log.warning("%s: RGBDConfig.timeout_s reached: loop-closure search cut short", book.name)
+                return loops
             if travel[b_i] - travel[a_i] < cfg.loop_min_travel_deg:
                 continue
             rel = np.linalg.inv(P[a]) @ P[b]  # b's camera in a's frame

@@ -92,12 +92,19 @@ class SfMConfig:
     # Child-process wall-clock limit.
     timeout_s: float = 3600.0
     # Failure checks (no ground truth needed): the sequence is reported "failed" when fewer than
-    # this fraction of frames registered, when the camera path jumps (largest / median consecutive
-    # camera step per frame of source index, good models 1.0-1.13, garbage >= 1.7 on the synthetic
-    # car), or when there are too few 3D points per registered image (good >= 21, garbage <= 8.3).
-    min_registered_fraction: float = 0.5
-    max_step_ratio: float = 1.5
-    min_points_per_image: float = 15.0
+    # this fraction of frames registered, when too few 3D points are seen per registered image
+    # (good >= 21, garbage <= 8.3, FACTS.md), or when the model breaks the link the images show
+    # between two consecutive registered frames: the 3D points both see, over the matches COLMAP
+    # verified between them (`link_ratio`, min over consecutive pairs). Measured (2026-12-15): good
+    # models 0.66-0.81 (synthetic car, 41-46 frames), 0.28 (a weakly textured one, 0.6 deg), 0.70
+    # (real hand-held RedKitchen video); models 14-123 deg wrong 0.00-0.12 (weakly textured
+    # synthetic cars with estimated intrinsics). The camera-step ratio (largest / median step) is
+    # reported but off by default: the hand-held RedKitchen video's good model has 2.54 (its
+    # reference path 5.3: people do not walk evenly) and it missed a 14 deg wrong model (1.06).
+    min_registered_fraction: float = 0.5  # registered / input frames
+    min_points_per_image: float = 15.0  # mean 3D points seen per registered image
+    min_link_ratio: float = 0.2  # weakest consecutive pair: shared 3D points / verified matches
+    max_step_ratio: float = float("inf")  # largest / median camera step (e.g. 1.5 for an even capture)
 
 
 @dataclass
@@ -121,6 +128,11 @@ class SfMResult:
         mapper, matching: what was used; n_pairs: image pairs matched.
         step_ratio: largest / median consecutive camera-centre step (per source-frame index).
         points_per_image: mean of n_points3D over registered images.
+        link_shared, link_inliers: (k - 1,) for each pair of consecutive registered frames, the
+            3D points both see and the matches COLMAP verified between them (0 = pair not matched).
+        link_ratio: min of link_shared / link_inliers over the pairs with at least
+            ``min_num_inliers`` verified matches (NaN when there is none); weakest_link: the image
+            names of that pair.
         status: "ok" or "failed"; reason: why it failed ("" when ok).
         timings: seconds of "extraction", "matching", "mapping" (child process wall clock).
         log: COLMAP's log text.
@@ -150,6 +162,10 @@ class SfMResult:
     timings: dict = field(default_factory=dict)
     log: str = ""
     model_dir: str = ""
+    link_shared: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    link_inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    link_ratio: float = float("nan")
+    weakest_link: tuple[str, str] = ("", "")
 
     @property
     def registered_fraction(self) -> float:
@@ -219,6 +235,28 @@ def _step_ratio(R: np.ndarray, T: np.ndarray, registered: np.ndarray, source_fra
     return float(steps.max() / med) if med > 0 else float("inf")
 
 
+def link_ratio(shared: np.ndarray, inliers: np.ndarray, min_inliers: int) -> tuple[float, int]:
+    """Weakest link of a model between consecutive registered frames, and its pair index.
+
+    Args:
+        shared: (P,) 3D points seen by both frames of each consecutive registered pair.
+        inliers: (P,) matches COLMAP verified between the two frames (two-view geometry inliers).
+        min_inliers: pairs with fewer verified matches carry no evidence and are skipped.
+
+    Returns:
+        (min over the counted pairs of shared / inliers, index of that pair); (NaN, -1) when no
+        pair counts. Two frames the images tie together by many verified matches but which share
+        few 3D points were placed inconsistently with those matches: the model broke there.
+    """
+    shared, inliers = np.asarray(shared, np.float64), np.asarray(inliers, np.float64)
+    use = np.flatnonzero(inliers >= max(min_inliers, 1))
+    if not len(use):
+        return float("nan"), -1
+    r = shared[use] / inliers[use]
+    k = int(np.argmin(r))
+    return float(r[k]), int(use[k])
+
+
 def _diagnose(res: dict, cfg: SfMConfig, log_text: str) -> str:
     """The reason a reconstruction is unusable, or "" (checks that need no ground truth)."""
     n = len(res["registered"])
@@ -232,6 +270,11 @@ def _diagnose(res: dict, cfg: SfMConfig, log_text: str) -> str:
     if k >= 3 and not res["step_ratio"] <= cfg.max_step_ratio:
         reasons.append(f"camera path jumps: largest/median consecutive camera step = {res['step_ratio']:.2f} "
                        f"(> {cfg.max_step_ratio}), likely a wrong model")
+    lr = res.get("link_ratio", float("nan"))
+    if k >= 3 and np.isfinite(lr) and lr < cfg.min_link_ratio:
+        a, b = res.get("weakest_link", ("?", "?"))
+        reasons.append(f"the model breaks between frames {a} and {b}: they share {lr:.0%} as many 3D points "
+                       f"as verified matches (< {cfg.min_link_ratio:.0%}), likely a wrong model")
     if k >= 1 and not res["points_per_image"] >= cfg.min_points_per_image:
         reasons.append(f"only {res['points_per_image']:.1f} 3D points per registered image "
                        f"(< {cfg.min_points_per_image}), too little texture")
@@ -358,6 +401,9 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
     res["step_ratio"] = _step_ratio(res["R"], res["T"], res["registered"], source_frames)
     k_reg = int(res["registered"].sum())
     res["points_per_image"] = float(d["n_points3D"][res["registered"]].mean()) if k_reg else 0.0
+    reg_names = [names[i] for i in np.flatnonzero(res["registered"])]
+    res["link_ratio"], pair = link_ratio(d["link_shared"], d["link_inliers"], cfg.min_num_inliers)
+    res["weakest_link"] = (reg_names[pair], reg_names[pair + 1]) if pair >= 0 else ("", "")
     reason = info.get("error", "") or _diagnose(res, cfg, log_text)
     timings = dict(info["timings"], total=wall)
     result = SfMResult(
@@ -369,7 +415,9 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
         mapper=cfg.mapper, matching=info["matching"], n_pairs=int(info["n_pairs"]),
         step_ratio=res["step_ratio"], points_per_image=res["points_per_image"],
         status="failed" if reason else "ok", reason=reason, timings=timings, log=log_text,
-        model_dir=info.get("model_dir", ""),
+        model_dir=info.get("model_dir", ""), link_shared=d["link_shared"].astype(np.int64),
+        link_inliers=d["link_inliers"].astype(np.int64), link_ratio=res["link_ratio"],
+        weakest_link=res["weakest_link"],
     )
     if reason:
         log.warning("SfM on %s: %s", image_dir, reason)
@@ -523,6 +571,7 @@ def _colmap_job(job: dict) -> None:
     n_pts = np.zeros(n, np.int64)
     K_colmap = np.full((3, 3), np.nan)
     params = np.zeros(0)
+    link_shared = link_inliers = np.zeros(0, np.int64)
     P = np.zeros((0, 3))
     rgb = np.zeros((0, 3), np.uint8)
     if not models:
@@ -558,13 +607,36 @@ def _colmap_job(job: dict) -> None:
         params = np.asarray(cam.params, dtype=np.float64)
         info["camera_model"] = str(cam.model_name)
         info["mean_reproj"] = float(rec.compute_mean_reprojection_error())
+        link_shared, link_inliers = _links(rec, db, names)
         pids = sorted(rec.points3D)
         if pids:
             P = np.array([rec.points3D[p].xyz for p in pids], dtype=np.float64)
             rgb = np.array([rec.points3D[p].color for p in pids], dtype=np.uint8)
     np.savez(job["out"] + ".tmp.npz", R=R, T=T, registered=registered, n_points3D=n_pts, K_colmap=K_colmap,
-             camera_params=params, points3D=P, points3D_rgb=rgb, info=json.dumps(info))
+             camera_params=params, points3D=P, points3D_rgb=rgb, link_shared=link_shared,
+             link_inliers=link_inliers, info=json.dumps(info))
     os.replace(job["out"] + ".tmp.npz", job["out"])
+
+
+def _links(rec, db_path, names) -> tuple[np.ndarray, np.ndarray]:
+    """Per consecutive registered pair (name order): 3D points both images see, and the inlier
+    matches of their two-view geometry in the database (0 when the pair was not matched)."""
+    import pycolmap
+
+    imgs = sorted((im for im in rec.images.values() if im.has_pose), key=lambda im: names.index(im.name))
+    seen = [{p.point3D_id for p in im.points2D if p.has_point3D()} for im in imgs]
+    shared = np.array([len(a & b) for a, b in zip(seen[:-1], seen[1:], strict=True)], np.int64)
+    inliers = np.zeros(len(shared), np.int64)
+    db = pycolmap.Database.open(str(db_path))
+    try:
+        ids = {im.name: im.image_id for im in db.read_all_images()}
+        for k, (a, b) in enumerate(zip(imgs[:-1], imgs[1:], strict=True)):
+            ia, ib = ids[a.name], ids[b.name]
+            if db.exists_two_view_geometry(ia, ib):
+                inliers[k] = len(db.read_two_view_geometry(ia, ib).inlier_matches)
+    finally:
+        db.close()
+    return shared, inliers
 
 
 def _main(argv: list[str]) -> int:

@@ -526,28 +526,20 @@ $defs:
         default: 3600.0
       min_registered_fraction:
         type: number
-        description: 'Failure checks (no ground truth needed): the sequence is reported "failed" when
-          fewer than this fraction of frames registered, when the camera path jumps (largest / median
-          consecutive camera step per frame of source index, good models 1.0-1.13, garbage >= 1.7 on the
-          synthetic car), or when there are too few 3D points per registered image (good >= 21, garbage
-          <= 8.3).'
+        description: registered / input frames
         default: 0.5
-      max_step_ratio:
-        type: number
-        description: 'Failure checks (no ground truth needed): the sequence is reported "failed" when
-          fewer than this fraction of frames registered, when the camera path jumps (largest / median
-          consecutive camera step per frame of source index, good models 1.0-1.13, garbage >= 1.7 on the
-          synthetic car), or when there are too few 3D points per registered image (good >= 21, garbage
-          <= 8.3).'
-        default: 1.5
       min_points_per_image:
         type: number
-        description: 'Failure checks (no ground truth needed): the sequence is reported "failed" when
-          fewer than this fraction of frames registered, when the camera path jumps (largest / median
-          consecutive camera step per frame of source index, good models 1.0-1.13, garbage >= 1.7 on the
-          synthetic car), or when there are too few 3D points per registered image (good >= 21, garbage
-          <= 8.3).'
+        description: mean 3D points seen per registered image
         default: 15.0
+      min_link_ratio:
+        type: number
+        description: 'weakest consecutive pair: shared 3D points / verified matches'
+        default: 0.2
+      max_step_ratio:
+        type: number
+        description: largest / median camera step (e.g. 1.5 for an even capture)
+        default: .inf
   dense:
     type: object
     additionalProperties: false
@@ -800,6 +792,12 @@ $defs:
         description: 'Open3D''s edge_prune_threshold: uncertain edges whose line process falls below it
           are dropped.'
         default: 0.25
+      timeout_s:
+        type: number
+        description: 'Wall-clock limit of the tracking: when it runs out, the frames tracked so far are
+          kept and the sequence is reported "stopped" (a job must not hang on bad input: 16 frames at
+          60x80 with 20-degree steps ran > 24 CPU-minutes of failing registrations and fallbacks).'
+        default: 3600.0
       deterministic:
         type: boolean
         description: 'Run Open3D single-threaded while tracking (``open3d.utility.set_max_threads(1)``):
@@ -933,7 +931,13 @@ $defs:
         default: 2.0
       max_path_instability:
         type: number
-        description: (max - median) / mean of per-source-frame camera steps
+        description: '(max - median) / mean of per-source-frame camera steps: off by default (see the
+          module doc); 0.5 suits an even turntable-like capture'
+        default: .inf
+      min_frame_agreement:
+        type: number
+        description: 'RGBD: min over consecutive frames of frame_agreement (good tracks 0.81-0.83 on the
+          synthetic chair, 0.65 on RedKitchen''s reference path; a 3-degree pose break 0.43-0.44 / 0.24)'
         default: 0.5
       min_points_per_image:
         type: number

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from vpdr.geometry import compose_poses, invert_pose, look_at, random_rotation, so3_exp
+from vpdr.geometry import compose_poses, geodesic_angle, invert_pose, look_at, random_rotation, so3_exp
 from vpdr.reconstruct.quality import (
     QualityConfig,
     compute_quality,
@@ -110,3 +110,21 @@ def test_an_uneven_but_true_path_is_not_excluded_by_default():
     assert gate(q, QualityConfig()) == ("ok", "")
     status, reason = gate(q, QualityConfig(max_path_instability=0.5))
     assert status == "excluded" and "camera path instability" in reason
+
+
+def test_viewing_distance_pins_the_alignment_of_a_short_scan(rng):
+    """A room-scan-like pass: 30 cameras on a 0.3 m line looking at a wall 2 m away, each rotated
+    by ~0.5 deg of noise and its centre moved by 2 cm (RedKitchen RGBD: 1.7 cm). Fitted with the viewing distance, the errors
+    read the noise; with the path radius (0.09 m) the alignment itself adds error."""
+    n = 30
+    eye = np.stack([np.linspace(0, 0.3, n), np.zeros(n), np.full(n, 1.5)], 1)
+    R, T = look_at(eye, eye + [0.0, 2.0, 0.0])
+    noise = np.stack([so3_exp(rng.normal(scale=np.radians(0.5) / np.sqrt(3), size=3)) for _ in range(n)])
+    C = eye + rng.normal(scale=0.02 / np.sqrt(3), size=(n, 3))
+    Rn = noise @ R
+    Tn = -(Rn @ C[..., None])[..., 0]
+    true_noise = np.median(np.degrees(geodesic_angle(Rn, R)))
+    near = errors_against_ground_truth(Rn, Tn, np.arange(n), R, T, metric=True, view_depth=2.0)
+    far = errors_against_ground_truth(Rn, Tn, np.arange(n), R, T, metric=True)
+    assert near["rot_err_med_deg"] == pytest.approx(true_noise, abs=0.1), (near, true_noise)
+    assert far["rot_err_med_deg"] > 1.1 * near["rot_err_med_deg"]  # measured 0.51 vs 0.43

@@ -242,11 +242,13 @@ def assess_store(store_path, out_json, cfg: QualityConfig, category: str, sequen
             with np.load(Path(ground_truth) / seqio.FRAMES) as fz:
                 gt_depth, gt_mask = fz["depth"], fz["mask"]
         D = s["D"][...]
+        has_depth = np.isfinite(D) & (D > 0)
+        view_depth = float(np.median(D[has_depth])) if has_depth.any() else None
         if gt_depth is not None and D.shape[1:] != gt_depth.shape[1:]:
             gt_depth = gt_mask = None  # working resolution differs from the render: poses only
         row.update(errors_against_ground_truth(
             poses["R"], poses["T"], poses["frame_ids"], gt["R"], gt["T"], metric=s.metric_scale,
-            D=D if gt_depth is not None else None, gt_depth=gt_depth, gt_mask=gt_mask))
+            D=D if gt_depth is not None else None, gt_depth=gt_depth, gt_mask=gt_mask, view_depth=view_depth))
     Path(out_json).write_text(json.dumps(_clean(row), indent=2) + "\n")
     log.info("%s/%s: %s %s", category, sequence, status, reason)
     return row

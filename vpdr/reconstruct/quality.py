@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vpdr.geometry import align_poses_axes, camera_centre, geodesic_angle
+from vpdr.geometry import align_poses_axes, align_poses_sim3, camera_centre, geodesic_angle
 
 
 @dataclass
@@ -200,7 +200,7 @@ def gate(q: dict, cfg: QualityConfig, failure: str | None = None) -> tuple[str, 
 
 
 def errors_against_ground_truth(R, T, frame_ids, gt_R, gt_T, metric: bool, D=None, gt_depth=None,
-                                gt_mask=None) -> dict:
+                                gt_mask=None, view_depth: float | None = None) -> dict:
     """Errors of a reconstruction against ground truth after a Sim(3) (SfM) or rigid alignment.
 
     Args:
@@ -209,6 +209,11 @@ def errors_against_ground_truth(R, T, frame_ids, gt_R, gt_T, metric: bool, D=Non
         metric: the reconstruction is metric (rigid fit) or up to scale (similarity fit).
         D: optional (N, H, W) reconstructed depth; gt_depth: (M, H, W) metres; gt_mask: (M, H, W)
             object masks (depth errors are measured on object pixels when given).
+        view_depth: the reconstruction's typical depth (its units, e.g. the median of its depth
+            maps): the alignment is then fitted on camera centres and on points one viewing
+            distance along each camera axis. Default: the path radius (right for a walk-around,
+            whose radius is the viewing distance; a room scan's short path is not: RedKitchen
+            RGBD 2.4 deg with the 0.26 m radius vs 1.0 deg at its 1.7 m viewing distance).
 
     Returns:
         rot_err_med_deg, centre_err_med_rel (median centre error / GT path radius),
@@ -219,7 +224,11 @@ def errors_against_ground_truth(R, T, frame_ids, gt_R, gt_T, metric: bool, D=Non
     if len(idx) < 3:
         return {"rot_err_med_deg": float("nan"), "centre_err_med_rel": float("nan")}
     # centres + camera-axis points: on a short arc the centres alone leave the rotation loose
-    al = align_poses_axes(R, T, Rg, Tg, with_scale=not metric)
+    axis_length = None
+    if view_depth is not None and np.isfinite(view_depth) and view_depth > 0:
+        s0 = 1.0 if metric else align_poses_sim3(R, T, Rg, Tg, with_scale=True)["s"]
+        axis_length = float(view_depth) * s0  # into the reference's units
+    al = align_poses_axes(R, T, Rg, Tg, with_scale=not metric, axis_length=axis_length)
     rot = np.rad2deg(geodesic_angle(al["R"], Rg))
     Cg = camera_centre(Rg, Tg)
     cerr = np.linalg.norm(camera_centre(al["R"], al["T"]) - Cg, axis=1)

@@ -114,8 +114,9 @@ def test_an_uneven_but_true_path_is_not_excluded_by_default():
 
 def test_viewing_distance_pins_the_alignment_of_a_short_scan(rng):
     """A room-scan-like pass: 30 cameras on a 0.3 m line looking at a wall 2 m away, each rotated
-    by ~0.5 deg of noise and its centre moved by 2 cm (RedKitchen RGBD: 1.7 cm). Fitted with the viewing distance, the errors
-    read the noise; with the path radius (0.09 m) the alignment itself adds error."""
+    by ~0.5 deg of noise and its centre moved by 2 cm (RedKitchen RGBD: 1.7 cm). Fitted with the
+    viewing distance, the errors read the noise; with the path radius (0.09 m) the alignment itself
+    adds error."""
     n = 30
     eye = np.stack([np.linspace(0, 0.3, n), np.zeros(n), np.full(n, 1.5)], 1)
     R, T = look_at(eye, eye + [0.0, 2.0, 0.0])

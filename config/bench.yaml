@@ -18,6 +18,13 @@ categories:
     n_heldout_sequences: 3
     n_test_images: 100
 
+model:
+  # Phi_pcl's support points. The toy's 256 caps VIoU (30^3 grid) far below what the retrieval
+  # baseline's 3e4-point clouds reach: a *perfect* 256-point subsample of a GT cloud scores VIoU
+  # 0.13-0.15, 1000 points 0.40-0.44, 10000 points 0.92 (bench GT clouds, 2026-12-15).
+  # The 2026-12-15 bench run still had 256 (mVIoU 0.010 / 0.017 vs retrieval 0.065 / 0.063).
+  n_support: 2000
+
 synth:
   n_frames: [36, 48]
   test_instances: 20

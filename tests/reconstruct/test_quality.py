@@ -97,6 +97,11 @@ def test_frame_agreement_is_high_on_a_true_path_and_drops_where_the_path_breaks(
     status, reason = gate(q, QualityConfig())
     assert status == "excluded" and f"frames {2 * (k - 1)}-{2 * k} agree on only" in reason
     assert gate(compute_quality(len(R), R, T, np.arange(len(R)), agreement=good), QualityConfig()) == ("ok", "")
+    # auto exposure: later frames 30% brighter read the same
+    brighter = images.copy()
+    brighter[k:] = np.clip(images[k:].astype(np.float64) * 1.3, 0, 255).astype(np.uint8)
+    exposed = frame_agreement(D, K, R, T, brighter)
+    assert exposed.min() > 0.7, exposed.min()
     with pytest.raises(ValueError, match="frame_agreement"):
         frame_agreement(D, K, R[:-1], T, images)
 

@@ -68,7 +68,8 @@ def frame_agreement(D: np.ndarray, K: np.ndarray, R: np.ndarray, T: np.ndarray, 
     The depth pixels of frame j (every ``stride``-th row and column) are moved into frame
     i = j - 1 with the relative pose g_i g_j^-1 and projected; a point agrees when frame i's depth
     there is within ``max(depth_tol_abs, depth_tol * depth)`` of the point's depth and its grey
-    level within ``grey_tol`` of the point's own. The score is the agreeing fraction of the points
+    level within ``grey_tol`` of the point's own (after one gain between the two frames, the ratio
+    of their median grey levels: auto exposure). The score is the agreeing fraction of the points
     that land in frame i on valid depth. A wrong pose misplaces every point by the same motion:
     depth alone hardly notices a camera sliding along a floor or a wall, the texture does. (Written
     here: Open3D's ``evaluate_registration`` scores point-to-point geometry only.)
@@ -112,8 +113,11 @@ def frame_agreement(D: np.ndarray, K: np.ndarray, R: np.ndarray, T: np.ndarray, 
         if valid.sum() < min_points:
             continue
         zl, dl = z[land][valid], d[valid]
+        gi_l, gj_l = grey[i, v[land][valid], u[land][valid]], gj[land][valid]
+        # auto exposure: frame j's grey levels scaled to frame i's (ratio of their medians)
+        gain = np.median(gi_l) / max(np.median(gj_l), 1.0)
         agree = (np.abs(zl - dl) < np.maximum(depth_tol_abs, depth_tol * dl)) & (
-            np.abs(grey[i, v[land][valid], u[land][valid]] - gj[land][valid]) < grey_tol)
+            np.abs(gi_l - gain * gj_l) < grey_tol)
         out[i] = float(agree.mean())
     return out
 

@@ -64,3 +64,9 @@ def test_align_poses_axes_undoes_a_gauge_and_pins_the_rotation_about_a_straight_
     # axis_length 0 is the centres-only fit
     zero = align_poses_axes(Rg, Tn, R, T, axis_length=0)
     np.testing.assert_allclose(zero["R"], align_poses_sim3(Rg, Tn, R, T)["R"])
+    # an axis length in the estimate's units (e.g. SfM depth) is the same fit as in the reference's
+    est = align_poses_axes(Rg, Tn, R, T, est_axis_length=2.0 * lam)
+    s0 = align_poses_sim3(Rg, Tn, R, T)["s"]  # converted with the centres-only fit's scale
+    ref = align_poses_axes(Rg, Tn, R, T, axis_length=2.0 * lam * s0)
+    assert est["axis_length"] == pytest.approx(ref["axis_length"])
+    np.testing.assert_allclose(est["R"], ref["R"], atol=1e-12)

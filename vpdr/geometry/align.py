@@ -50,6 +50,8 @@ def align_poses_sim3(R_est, T_est, R_ref, T_ref, with_scale: bool = True, fit_ma
         R_est, R_ref: (N, 3, 3); T_est, T_ref: (N, 3) world-to-camera poses.
         with_scale: similarity (SfM) or rigid (metric data) fit.
         fit_mask: optional (N,) bool, the cameras used for the fit (default: all).
+        est_axis_length: L given in the *estimate's* units instead (e.g. its median depth, SfM
+            units); converted with the scale of the centres' fit. Overrides ``axis_length``.
 
     Returns:
         dict with ``R`` (N, 3, 3), ``T`` (N, 3) aligned poses and the fit ``s``, ``R_a``, ``t``.
@@ -64,7 +66,7 @@ def align_poses_sim3(R_est, T_est, R_ref, T_ref, with_scale: bool = True, fit_ma
 
 
 def align_poses_axes(R_est, T_est, R_ref, T_ref, with_scale: bool = True, axis_length: float | None = None,
-                     fit_mask=None):
+                     fit_mask=None, est_axis_length: float | None = None):
     """Like :func:`align_poses_sim3`, but fitted on camera centres *and* on one point along each
     camera axis (``C + L r_k`` for the rows ``r_k`` of R, ``L`` = ``axis_length``).
 
@@ -78,6 +80,8 @@ def align_poses_axes(R_est, T_est, R_ref, T_ref, with_scale: bool = True, axis_l
         axis_length: L in the reference's units; None: the reference path's RMS radius about its
             mean (at least the mean camera step); 0: centres only (= :func:`align_poses_sim3`).
         fit_mask: optional (N,) bool, the cameras used for the fit (default: all).
+        est_axis_length: L given in the *estimate's* units instead (e.g. its median depth, SfM
+            units); converted with the scale of the centres' fit. Overrides ``axis_length``.
 
     Returns:
         dict with ``R`` (N, 3, 3), ``T`` (N, 3) aligned poses, the fit ``s``, ``R_a``, ``t``
@@ -86,11 +90,13 @@ def align_poses_axes(R_est, T_est, R_ref, T_ref, with_scale: bool = True, axis_l
     R_est, T_est, R_ref, T_ref = (np.asarray(a, np.float64) for a in (R_est, T_est, R_ref, T_ref))
     m = np.ones(len(R_est), bool) if fit_mask is None else np.asarray(fit_mask, dtype=bool)
     C, C_ref = camera_centre(R_est[m], T_est[m]), camera_centre(R_ref[m], T_ref[m])
+    a0 = align_poses_sim3(R_est, T_est, R_ref, T_ref, with_scale=with_scale, fit_mask=m)
+    if est_axis_length is not None:
+        axis_length = float(est_axis_length) * (a0["s"] if with_scale else 1.0)
     if axis_length is None:
         radius = float(np.sqrt(np.mean(np.sum((C_ref - C_ref.mean(0)) ** 2, -1))))
         step = float(np.mean(np.linalg.norm(np.diff(C_ref, axis=0), axis=-1))) if len(C_ref) > 1 else 0.0
         axis_length = max(radius, step, 1e-9)
-    a0 = align_poses_sim3(R_est, T_est, R_ref, T_ref, with_scale=with_scale, fit_mask=m)
     if axis_length <= 0:
         return {**a0, "axis_length": 0.0}
     # the estimate's axis points at its own scale, so that a similarity fit stays consistent

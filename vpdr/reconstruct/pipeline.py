@@ -129,9 +129,8 @@ def reconstruct_rgb(frames_dir, store_path, work_dir, category: str, sequence: s
     q = compute_quality(N, res.R[reg], res.T[reg], source_frames[reg],
                         points_per_image=res.n_points3D[reg] if reg.any() else None,
                         reprojection_error=res.mean_reprojection_error, n_models=res.n_models)
-    q.update(link_ratio=res.link_ratio, weakest_link="-".join(res.weakest_link),
-             step_ratio=res.step_ratio)
-    q.update(method="colmap", mapper=res.mapper, matching=res.matching, sfm_status=res.status,
+    q.update(link_ratio=res.link_ratio, weakest_link="-".join(res.weakest_link), step_ratio=res.step_ratio,
+             method="colmap", mapper=res.mapper, matching=res.matching, sfm_status=res.status,
              other_model_sizes=list(res.other_model_sizes), timings=res.timings)
     if not res.ok or reg.sum() < 2:
         q["failure"] = f"SfM failed: {res.reason or 'fewer than 2 frames registered'}"

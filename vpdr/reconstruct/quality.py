@@ -16,7 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vpdr.geometry import align_poses_axes, align_poses_sim3, camera_centre, geodesic_angle
+from vpdr.geometry import (
+    align_poses_axes,
+    camera_centre,
+    depth_to_points,
+    geodesic_angle,
+    project,
+    relative_pose,
+    transform_points,
+)
 
 
 @dataclass
@@ -83,8 +91,6 @@ def frame_agreement(D: np.ndarray, K: np.ndarray, R: np.ndarray, T: np.ndarray, 
         ``min_points`` points land on valid depth (no evidence).
     """
     import cv2
-
-    from vpdr.geometry import depth_to_points, project, relative_pose, transform_points
 
     D = np.asarray(D, np.float64)
     N, H, W = D.shape
@@ -228,11 +234,8 @@ def errors_against_ground_truth(R, T, frame_ids, gt_R, gt_T, metric: bool, D=Non
     if len(idx) < 3:
         return {"rot_err_med_deg": float("nan"), "centre_err_med_rel": float("nan")}
     # centres + camera-axis points: on a short arc the centres alone leave the rotation loose
-    axis_length = None
-    if view_depth is not None and np.isfinite(view_depth) and view_depth > 0:
-        s0 = 1.0 if metric else align_poses_sim3(R, T, Rg, Tg, with_scale=True)["s"]
-        axis_length = float(view_depth) * s0  # into the reference's units
-    al = align_poses_axes(R, T, Rg, Tg, with_scale=not metric, axis_length=axis_length)
+    use_view = view_depth is not None and np.isfinite(view_depth) and view_depth > 0
+    al = align_poses_axes(R, T, Rg, Tg, with_scale=not metric, est_axis_length=view_depth if use_view else None)
     rot = np.rad2deg(geodesic_angle(al["R"], Rg))
     Cg = camera_centre(Rg, Tg)
     cerr = np.linalg.norm(camera_centre(al["R"], al["T"]) - Cg, axis=1)

@@ -607,7 +607,7 @@ def _colmap_job(job: dict) -> None:
         params = np.asarray(cam.params, dtype=np.float64)
         info["camera_model"] = str(cam.model_name)
         info["mean_reproj"] = float(rec.compute_mean_reprojection_error())
-        link_shared, link_inliers = _links(rec, db, names)
+        link_shared, link_inliers = _links(rec, db, index)
         pids = sorted(rec.points3D)
         if pids:
             P = np.array([rec.points3D[p].xyz for p in pids], dtype=np.float64)
@@ -618,12 +618,13 @@ def _colmap_job(job: dict) -> None:
     os.replace(job["out"] + ".tmp.npz", job["out"])
 
 
-def _links(rec, db_path, names) -> tuple[np.ndarray, np.ndarray]:
-    """Per consecutive registered pair (name order): 3D points both images see, and the inlier
-    matches of their two-view geometry in the database (0 when the pair was not matched)."""
+def _links(rec, db_path, index: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Per consecutive registered pair (input order, ``index``: name -> position): 3D points both
+    images see, and the inlier matches of their two-view geometry in the database (0 when the
+    pair was not matched)."""
     import pycolmap
 
-    imgs = sorted((im for im in rec.images.values() if im.has_pose), key=lambda im: names.index(im.name))
+    imgs = sorted((im for im in rec.images.values() if im.has_pose), key=lambda im: index[im.name])
     seen = [{p.point3D_id for p in im.points2D if p.has_point3D()} for im in imgs]
     shared = np.array([len(a & b) for a, b in zip(seen[:-1], seen[1:], strict=True)], np.int64)
     inliers = np.zeros(len(shared), np.int64)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
 from vpdr.geometry import intrinsics_matrix, look_at
 from vpdr.synth import SynthConfig
@@ -23,8 +24,9 @@ def test_floor_depth_is_z_depth_at_integer_pixel_centres():
     _, inst, sc = _scene(n_clutter=0)
     H, W = 61, 81
     K = intrinsics_matrix(70.0, 72.0, 40.3, 29.6)
-    eye = np.array([9.0, 3.0, 2.5])  # looking down at the floor far from the object
-    R, T = look_at(eye, np.array([14.0, 8.0, 0.0]))
+    # looking down at the floor away from the object, inside the room whatever its yaw
+    eye = np.array([5.0, 1.5, 2.5])
+    R, T = look_at(eye, np.array([8.0, 4.5, 0.0]))
     out = sc.render(K, R, T, H, W)
     floor = out["geometry"] == 1
     assert floor.mean() > 0.5
@@ -88,3 +90,24 @@ def test_render_rejects_bad_shapes():
 
     with pytest.raises(ValueError, match="K, R, T"):
         sc.render(np.eye(3), np.eye(3), np.zeros(4), 10, 10)
+
+
+def test_room_walls_are_not_aligned_with_the_object_frame():
+    # An axis-aligned room gives every sequence the camera azimuth in the object's canonical frame
+    # (mod 90 deg): the walls' yaw must vary from scene to scene, and the geometry must follow it.
+    cfg = SynthConfig(n_clutter=0)
+    inst = make_instance_for("car", "train", 5, 1)
+    yaws = []
+    for seed in range(12):
+        sc = build_scene(inst, cfg, np.random.default_rng(seed), 1.2 * inst.size, 2.0)
+        yaws.append(sc.info["room_yaw_deg"])
+        # a ray along the room's own x axis from the object meets the wall at floor_half_size
+        a = np.deg2rad(sc.info["room_yaw_deg"])
+        K = intrinsics_matrix(50.0, 50.0, 40.0, 30.0)
+        eye = np.array([0.0, 0.0, 1.0]) + 0.6 * inst.size * np.array([np.cos(a), np.sin(a), 0.0])
+        R, T = look_at(eye, eye + np.array([np.cos(a), np.sin(a), 0.0]))
+        out = sc.render(K, R, T, 61, 81)
+        expected = sc.info["floor_half_size"] - 0.6 * inst.size
+        assert out["depth"][30, 40] == pytest.approx(expected, rel=1e-4)
+    phase = np.sort(np.mod(yaws, 90.0))
+    assert phase[-1] - phase[0] > 45.0

@@ -190,7 +190,14 @@ def build_scene(
     )
     s = inst.size
     half = (cfg.backdrop_distance if cfg.backdrop else 3.5) * path_radius
-    floor = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
+    # The room is turned by a random yaw about the object: an axis-aligned square room told every
+    # sequence the camera's azimuth in the object's canonical frame (mod 90 deg), a cue real
+    # captures do not have, and a trained network read the viewpoint from the walls (bench run
+    # 2026-12-15, benchmarks/bench_background.py: held-out car e_R 45 deg with the object removed
+    # from the images, 47 deg with it).
+    yaw = rng.uniform(0, 2 * np.pi)
+    Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    floor = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]]) @ Rz.T
     scene.add("floor", *_quad(floor), FloorTexture(floor_kind, s, cfg.texture_scales, rng))
     if cfg.backdrop:
         h = max(2.5 * eye_height, 1.5 * inst.bbox[1][2])
@@ -218,5 +225,6 @@ def build_scene(
                 "extent": (part.vertices.max(0) - part.vertices.min(0)).tolist(),
             }
         )
-    scene.info.update({"floor": floor_kind, "floor_half_size": float(half), "sun": sun.tolist()})
+    scene.info.update({"floor": floor_kind, "floor_half_size": float(half), "room_yaw_deg": float(np.rad2deg(yaw)),
+                       "sun": sun.tolist()})
     return scene

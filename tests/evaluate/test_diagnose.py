@@ -1,0 +1,94 @@
+"""The background-dependence diagnostic (vpdr.evaluate.diagnose): the edited test images."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from vpdr.evaluate.diagnose import VARIANTS, background_dependence, edited_images
+from vpdr.evaluate.predictions import vpdr_outputs
+from vpdr.evaluate.run import EvalConfig, pose_metrics
+from vpdr.evaluate.testsets import TestSet as EvalTestSet
+from vpdr.geometry import intrinsics_matrix, random_rotation
+from vpdr.models import ModelConfig, VpDRNet
+
+H, W = 60, 80
+
+
+def _testset(n=6, seed=0):
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    # smooth images (bilinear resampling is then accurate to a grey level or two)
+    images = np.stack([np.stack([(120 + 100 * np.sin(0.11 * xx + i) * np.cos(0.07 * yy - c)) for c in range(3)], -1)
+                       for i in range(n)]).round().astype(np.uint8)
+    masks = np.zeros((n, H, W), bool)
+    for i in range(n):
+        x0, y0 = rng.integers(5, 30), rng.integers(5, 25)
+        masks[i, y0:y0 + rng.integers(10, 25), x0:x0 + rng.integers(15, 40)] = True
+    K = np.repeat(intrinsics_matrix(70.0, 70.0, 39.5, 29.5)[None], n, 0)
+    R = random_rotation(rng, n)
+    T = rng.normal(size=(n, 3)) + [0, 0, 4]
+    fit = np.arange(n) < n // 2
+    return EvalTestSet(name="heldout-sequences", images=images, K=K, R=R, T=T, fit=fit, test=~fit,
+                   instance=np.zeros(n, int), masks=masks, group=np.zeros(n, int))
+
+
+def test_backgrounds_and_objects_are_replaced_where_the_mask_says():
+    ts = _testset()
+    m = ts.masks
+    grey, K = edited_images(ts, "grey background")
+    np.testing.assert_array_equal(grey[m], ts.images[m])
+    assert len(np.unique(grey[~m].reshape(-1, 3), axis=0)) == 1
+    np.testing.assert_array_equal(K, ts.K)
+    removed, _ = edited_images(ts, "object removed")
+    np.testing.assert_array_equal(removed[~m], ts.images[~m])
+    assert len(np.unique(removed[m].reshape(-1, 3), axis=0)) == 1
+    other, _ = edited_images(ts, "other background")
+    j = (np.arange(len(ts)) + len(ts) // 2) % len(ts)
+    for i in range(len(ts)):
+        np.testing.assert_array_equal(other[i][m[i]], ts.images[i][m[i]])
+        np.testing.assert_array_equal(other[i][~m[i]], ts.images[j[i]][~m[i]])
+    orig, _ = edited_images(ts, "original")
+    assert orig is ts.images
+
+
+def test_object_crop_keeps_the_camera_and_frames_the_mask_box():
+    ts = _testset()
+    crops, Kc = edited_images(ts, "object crop", crop_margin=1.1)
+    assert crops.shape == ts.images.shape
+    for i in range(len(ts)):
+        vs, us = np.nonzero(ts.masks[i])
+        # the same ray (camera unchanged, only K) lands where the crop shows the same colour
+        for u, v in [(us.min(), vs.min()), (us.max(), vs.max()), (int(us.mean()), int(vs.mean()))]:
+            x = np.linalg.inv(ts.K[i]) @ [u, v, 1.0]
+            uc, vc, _ = Kc[i] @ x
+            a, b = int(round(uc)), int(round(vc))
+            assert 0 <= a < W and 0 <= b < H
+            s = Kc[i][0, 0] / ts.K[i][0, 0]
+            if abs(uc - a) < 0.5 / max(s, 1) and abs(vc - b) < 0.5 / max(s, 1):
+                np.testing.assert_allclose(crops[i, b, a], ts.images[i, v, u], atol=40)
+        # the mask box spans 1 / 1.1 of the crop in its limiting direction
+        w = (us.max() - us.min() + 1) * Kc[i][0, 0] / ts.K[i][0, 0]
+        h = (vs.max() - vs.min() + 1) * Kc[i][1, 1] / ts.K[i][1, 1]
+        assert max(w / W, h / H) == pytest.approx(1 / 1.1, rel=1e-6)
+
+
+def test_original_variant_is_the_table_row_and_every_variant_is_scored():
+    ts = _testset(n=8)
+    torch.manual_seed(0)
+    model = VpDRNet(ModelConfig()).eval()
+    rows = background_dependence(model, ts, metric=True)
+    assert [r["variant"] for r in rows] == list(VARIANTS)
+    p = vpdr_outputs(model, ts.images, ts.K, with_clouds=False)
+    ref = pose_metrics(ts, p["R"].astype(np.float64), p["T"].astype(np.float64), -p["sigma_R"], -p["sigma_T"],
+                       True, EvalConfig())
+    assert rows[0]["e_R"] == pytest.approx(ref["e_R"]) and rows[0]["e_C"] == pytest.approx(ref["e_C"])
+    assert all(np.isfinite(r["e_R"]) for r in rows)
+
+
+def test_masks_are_required():
+    ts = _testset()
+    ts.masks = None
+    with pytest.raises(ValueError, match="masks"):
+        edited_images(ts, "grey background")

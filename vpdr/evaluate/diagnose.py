@@ -1,0 +1,100 @@
+"""Which pixels does the viewpoint come from? Pose errors on edited test images.
+
+A network trained from videos can learn the camera pose from the *scene* around the object (the
+background moves with the camera as rigidly as the object does, and the relative-pose losses
+reward any cue), which does not carry over to single images of other objects in other scenes.
+:func:`background_dependence` measures it with the ground-truth object masks of a test set: the
+same images with the background replaced (grey, or another image's), with the object removed,
+and cropped around the object as the single-image protocol crops (the pose is unchanged by a
+crop: only K changes, and the network does not see K). Each variant is scored with the same
+table-1 metrics (:func:`vpdr.evaluate.run.pose_metrics`, T_G refitted per variant).
+
+Reading it: a network that looks at the object keeps its error with another background and loses
+it with the object removed; one that reads the scene does the opposite.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from vpdr.evaluate.predictions import vpdr_outputs
+from vpdr.evaluate.run import EvalConfig, pose_metrics
+from vpdr.evaluate.testsets import TestSet
+from vpdr.synth.testset import crop_and_resize, crop_box
+
+VARIANTS = ("original", "grey background", "other background", "object removed", "object crop")
+
+
+def _fill(images: np.ndarray, where: np.ndarray, value: np.ndarray) -> np.ndarray:
+    """Copy of ``images`` (N, H, W, 3) with ``where`` (N, H, W) pixels set from ``value`` (per pixel or colour)."""
+    out = images.copy()
+    out[where] = value[where] if value.ndim == 4 else value
+    return out
+
+
+def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1) -> tuple[np.ndarray, np.ndarray]:
+    """The test images of one variant and their intrinsics.
+
+    Args:
+        ts: a test set with ``masks`` (N, H, W) bool.
+        variant: one of :data:`VARIANTS`. "grey background" / "object removed" fill with the
+            test set's mean colour; "other background" takes image ``(i + N // 2) mod N``'s
+            background (images of other sequences where the set is grouped by sequence);
+            "object crop" crops the object's mask box enlarged by ``crop_margin``, widened to the
+            image's aspect and resized to the image size (the single-image protocol's crop).
+
+    Returns:
+        images (N, H, W, 3) uint8, K (N, 3, 3).
+    """
+    if ts.masks is None:
+        raise ValueError(f"{ts.name}: background_dependence needs object masks")
+    if variant not in VARIANTS:
+        raise ValueError(f"variant: expected one of {VARIANTS}, got {variant!r}")
+    imgs, m = ts.images, ts.masks
+    mean = imgs.reshape(-1, 3).mean(0).round().astype(np.uint8)
+    if variant == "original":
+        return imgs, ts.K
+    if variant == "grey background":
+        return _fill(imgs, ~m, mean), ts.K
+    if variant == "object removed":
+        return _fill(imgs, m, mean), ts.K
+    if variant == "other background":
+        j = (np.arange(len(imgs)) + len(imgs) // 2) % len(imgs)
+        return _fill(imgs, ~m, imgs[j]), ts.K
+    H, W = imgs.shape[1:3]
+    out, Ks = [], []
+    for im, mk, K in zip(imgs, m, ts.K, strict=True):
+        if not mk.any():  # no object in view: keep the frame
+            out.append(im)
+            Ks.append(K)
+            continue
+        _, box = crop_box(mk, crop_margin, H / W)
+        c, Kc = crop_and_resize(im, box, (H, W), K)
+        out.append(c)
+        Ks.append(Kc)
+    return np.stack(out), np.stack(Ks)
+
+
+def background_dependence(model, ts: TestSet, metric: bool, cfg: EvalConfig | None = None,
+                          variants=VARIANTS, seed: int = 0) -> list[dict]:
+    """Table-1 pose metrics of ``model`` (a VpDR-Net) on each edited variant of ``ts``.
+
+    Args:
+        model: a :class:`vpdr.models.VpDRNet`; ts: a test set with masks; metric: the poses
+            are metric (RGBD: T_G without scale).
+
+    Returns:
+        one dict per variant: ``variant``, ``e_R``, ``e_C``, ``e_R_rel``, ``e_T_rel``, ``AP_eR``,
+        ``AP_eC``, ``n_images``, ``s_G`` (see :func:`vpdr.evaluate.run.pose_metrics`).
+    """
+    cfg = cfg or EvalConfig()
+    rows = []
+    for v in variants:
+        imgs, K = edited_images(ts, v)
+        p = vpdr_outputs(model, imgs, K, seed=seed, with_clouds=False)
+        m = pose_metrics(dataclasses.replace(ts, images=imgs, K=K), p["R"].astype(np.float64),
+                         p["T"].astype(np.float64), -p["sigma_R"], -p["sigma_T"], metric, cfg)
+        rows.append({"variant": v, **m})
+    return rows

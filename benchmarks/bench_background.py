@@ -10,7 +10,8 @@ For each category and method (``results/models/<category>/<method>/stage2.pt``, 
 ``stage1.pt``), both test sets (the single-image set and the held-out sequences: the
 generator's sequences that the checkpoint was not trained on, ``--frames`` random frames each)
 are scored in the variants of :func:`vpdr.evaluate.diagnose.background_dependence` (original,
-grey / other background, object removed, object crop). Rows: ``category, method, test_set,
+grey / other background, object removed, object crop, and resampled to the checkpoint's
+training intrinsics). Rows: ``category, method, test_set,
 variant`` and table 1's columns. Accuracy, not speed: no timings.
 """
 
@@ -44,15 +45,15 @@ def main() -> None:
             d = a.workdir / "results" / "models" / cat / method
             ckpt = d / "stage2.pt" if (d / "stage2.pt").exists() else d / "stage1.pt"
             model = load_model(ckpt)[0].eval()
-            trained = set(load_checkpoint(ckpt)["sequences"])
-            metric = all(load_checkpoint(ckpt)["metric"])
+            ck = load_checkpoint(ckpt)
+            trained, metric = set(ck["sequences"]), all(ck["metric"])
             held = sorted(p for p in (synth / "sequences").iterdir() if f"{cat}/{p.name}" not in trained)
             testsets = [load_single_image(synth / "testset", cfg.fit_fraction)]
             if held:
                 testsets.append(load_heldout_sequences(held, [synth / "ground_truth" / p.name for p in held],
                                                        a.frames, a.seed))
             for ts in testsets:
-                for r in background_dependence(model, ts, metric, cfg, seed=a.seed):
+                for r in background_dependence(model, ts, metric, cfg, seed=a.seed, K_train=ck.get("K_train")):
                     row = {"category": cat, "method": method, "test_set": ts.name, **r}
                     rows.append(row)
                     print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),

@@ -78,8 +78,8 @@ def test_original_variant_is_the_table_row_and_every_variant_is_scored():
     ts = _testset(n=8)
     torch.manual_seed(0)
     model = VpDRNet(ModelConfig()).eval()
-    rows = background_dependence(model, ts, metric=True)
-    assert [r["variant"] for r in rows] == list(VARIANTS)
+    rows = background_dependence(model, ts, metric=True, K_train=ts.K[0] * [[0.5], [0.5], [1]])
+    assert [r["variant"] for r in rows] == [*VARIANTS, "training intrinsics"]
     p = vpdr_outputs(model, ts.images, ts.K, with_clouds=False)
     ref = pose_metrics(ts, p["R"].astype(np.float64), p["T"].astype(np.float64), -p["sigma_R"], -p["sigma_T"],
                        True, EvalConfig())
@@ -92,3 +92,18 @@ def test_masks_are_required():
     ts.masks = None
     with pytest.raises(ValueError, match="masks"):
         edited_images(ts, "grey background")
+
+
+def test_training_intrinsics_resample_the_same_rays():
+    ts = _testset()
+    same, K = edited_images(ts, "training intrinsics", K_train=ts.K[0])
+    np.testing.assert_array_equal(same, ts.images)  # identity homography
+    Kt = intrinsics_matrix(35.0, 35.0, 39.5, 29.5)  # half the focal: the image shrinks about the centre
+    out, K = edited_images(ts, "training intrinsics", K_train=Kt)
+    np.testing.assert_array_equal(K, np.repeat(Kt[None], len(ts), 0))
+    for u, v in [(39.5 + 20, 29.5 + 10), (39.5 - 30, 29.5 - 20)]:
+        a, b = 39.5 + (u - 39.5) / 2, 29.5 + (v - 29.5) / 2
+        np.testing.assert_allclose(out[:, int(b), int(a)], ts.images[:, int(v), int(u)], atol=40)
+    assert len(np.unique(out[:, 0, 0], axis=0)) == 1  # uncovered border: one fill colour
+    with pytest.raises(ValueError, match="K_train"):
+        edited_images(ts, "training intrinsics")

@@ -17,14 +17,17 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 
 from vpdr.evaluate.predictions import vpdr_outputs
 from vpdr.evaluate.run import EvalConfig, pose_metrics
 from vpdr.evaluate.testsets import TestSet
+from vpdr.geometry import scale_intrinsics
 from vpdr.synth.testset import crop_and_resize, crop_box
 
 VARIANTS = ("original", "grey background", "other background", "object removed", "object crop")
+TRAINING_INTRINSICS = "training intrinsics"
 
 
 def _fill(images: np.ndarray, where: np.ndarray, value: np.ndarray) -> np.ndarray:
@@ -34,7 +37,8 @@ def _fill(images: np.ndarray, where: np.ndarray, value: np.ndarray) -> np.ndarra
     return out
 
 
-def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1) -> tuple[np.ndarray, np.ndarray]:
+def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1,
+                  K_train: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The test images of one variant and their intrinsics.
 
     Args:
@@ -43,15 +47,17 @@ def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1) -> tuple[
             test set's mean colour; "other background" takes image ``(i + N // 2) mod N``'s
             background (images of other sequences where the set is grouped by sequence);
             "object crop" crops the object's mask box enlarged by ``crop_margin``, widened to the
-            image's aspect and resized to the image size (the single-image protocol's crop).
+            image's aspect and resized to the image size (the single-image protocol's crop);
+            "training intrinsics" resamples each image to ``K_train`` (3, 3), the training
+            cameras' intrinsics at the image's size (see :func:`background_dependence`).
 
     Returns:
         images (N, H, W, 3) uint8, K (N, 3, 3).
     """
     if ts.masks is None:
         raise ValueError(f"{ts.name}: background_dependence needs object masks")
-    if variant not in VARIANTS:
-        raise ValueError(f"variant: expected one of {VARIANTS}, got {variant!r}")
+    if variant not in (*VARIANTS, TRAINING_INTRINSICS):
+        raise ValueError(f"variant: expected one of {(*VARIANTS, TRAINING_INTRINSICS)}, got {variant!r}")
     imgs, m = ts.images, ts.masks
     mean = imgs.reshape(-1, 3).mean(0).round().astype(np.uint8)
     if variant == "original":
@@ -64,6 +70,14 @@ def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1) -> tuple[
         j = (np.arange(len(imgs)) + len(imgs) // 2) % len(imgs)
         return _fill(imgs, ~m, imgs[j]), ts.K
     H, W = imgs.shape[1:3]
+    if variant == TRAINING_INTRINSICS:
+        if K_train is None:
+            raise ValueError("variant 'training intrinsics' needs K_train")
+        Kt = np.asarray(K_train, np.float64)
+        out = [cv2.warpPerspective(im, Kt @ np.linalg.inv(K), (W, H), flags=cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_CONSTANT, borderValue=tuple(int(c) for c in mean))
+               for im, K in zip(imgs, ts.K, strict=True)]
+        return np.stack(out), np.repeat(Kt[None], len(imgs), 0)
     out, Ks = [], []
     for im, mk, K in zip(imgs, m, ts.K, strict=True):
         if not mk.any():  # no object in view: keep the frame
@@ -78,12 +92,14 @@ def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1) -> tuple[
 
 
 def background_dependence(model, ts: TestSet, metric: bool, cfg: EvalConfig | None = None,
-                          variants=VARIANTS, seed: int = 0) -> list[dict]:
+                          variants=VARIANTS, seed: int = 0, K_train: np.ndarray | None = None) -> list[dict]:
     """Table-1 pose metrics of ``model`` (a VpDR-Net) on each edited variant of ``ts``.
 
     Args:
         model: a :class:`vpdr.models.VpDRNet`; ts: a test set with masks; metric: the poses
             are metric (RGBD: T_G without scale).
+        K_train: (3, 3) the checkpoint's training intrinsics at the *network* resolution
+            (``K_train`` in the checkpoint); given, the "training intrinsics" variant is added.
 
     Returns:
         one dict per variant: ``variant``, ``e_R``, ``e_C``, ``e_R_rel``, ``e_T_rel``, ``AP_eR``,
@@ -91,8 +107,11 @@ def background_dependence(model, ts: TestSet, metric: bool, cfg: EvalConfig | No
     """
     cfg = cfg or EvalConfig()
     rows = []
-    for v in variants:
-        imgs, K = edited_images(ts, v)
+    H, W = ts.images.shape[1:3]
+    c = model.config
+    Kt = None if K_train is None else scale_intrinsics(np.asarray(K_train, np.float64), W / c.width, H / c.height)
+    for v in (*variants, *([TRAINING_INTRINSICS] if Kt is not None else [])):
+        imgs, K = edited_images(ts, v, K_train=Kt)
         p = vpdr_outputs(model, imgs, K, seed=seed, with_clouds=False)
         m = pose_metrics(dataclasses.replace(ts, images=imgs, K=K), p["R"].astype(np.float64),
                          p["T"].astype(np.float64), -p["sigma_R"], -p["sigma_T"], metric, cfg)

@@ -128,11 +128,19 @@ HARSH = dict(n_frames=(12, 14), max_step_deg=0, height=120, width=160, texture_s
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed, wrong", [(9, True), (4, False)])
-def test_link_check_catches_a_wrong_model_the_step_ratio_misses(tmp_path, seed, wrong):
-    """Seed 9: all 14 frames registered, 14 deg median rotation error, yet an even path (step ratio
-    1.06: the old check passed it). Its first two frames share 3% as many 3D points as verified
-    matches. Seed 4: 0.6 deg, weakest link 0.28, kept."""
+@pytest.mark.parametrize("seed, kind", [(9, "break"), (3, "collapse"), (4, "good")])
+def test_default_checks_on_real_wrong_and_good_models(tmp_path, seed, kind):
+    """Real COLMAP models of weakly textured cars with estimated intrinsics (benchmarks/
+    bench_sfm_checks.py, the room turned by a random yaw):
+
+    - seed 9, a break: all 14 frames registered, the first pair's relative rotation 5.6 deg wrong
+      (the others <= 2 deg), an even path (step ratio 1.11: a step check cannot see it); the pair
+      shares 6% as many 3D points as COLMAP verified matches -> failed, the pair named;
+    - seed 3, collapsed centres: every relative rotation within 8 deg and the link ratio 0.33, but
+      the camera centres do not follow a path (step ratio 287; 47 deg error after Sim(3) on the
+      centres) -> failed by the step ratio's gross-jump guard (20);
+    - seed 4, good: 1.5 deg median, link 0.29, kept.
+    """
     synth = pytest.importorskip("vpdr.synth", reason="vpdr.synth (the generator) is not available")
     synth.generate_sequence("car", seed, tmp_path / "seq", tmp_path / "gt", synth.SynthConfig(**HARSH), seed=seed)
     intr = seqio.read_intrinsics(tmp_path / "seq" / seqio.INTRINSICS)
@@ -145,15 +153,20 @@ def test_link_check_catches_a_wrong_model_the_step_ratio_misses(tmp_path, seed, 
     C = camera_centre(cams["R"], cams["T"])
     radius = float(np.median(np.linalg.norm(C - C.mean(0), axis=1)))
     rot, _, _ = pose_errors(res, cams["R"], cams["T"], radius)
+    Rg, Re = cams["R"][m], res.R[m]
+    rel = np.degrees(geodesic_angle(Re[1:] @ np.swapaxes(Re[:-1], 1, 2), Rg[1:] @ np.swapaxes(Rg[:-1], 1, 2)))
     assert len(res.link_shared) == len(res.link_inliers) == m.sum() - 1
-    if wrong:
-        assert rot > 10.0 and res.step_ratio < 1.5, (rot, res.step_ratio)
-        assert not res.ok and "the model breaks between frames" in res.reason
+    if kind == "break":
+        assert rel[0] > 4.0 and np.median(rel[1:]) < 1.0 and res.step_ratio < 1.5, (rel, res.step_ratio)
+        assert not res.ok and "the model breaks between frames 000000.png and 000001.png" in res.reason
         assert res.link_ratio < 0.1
+    elif kind == "collapse":
+        assert rot > 30.0 and rel.max() < 8.0 and res.link_ratio > 0.2, (rot, rel, res.link_ratio)
+        assert not res.ok and "camera path jumps" in res.reason and res.step_ratio > 20.0
     else:
-        assert rot < 1.5, rot
+        assert rot < 2.0, rot
         assert res.ok, res.reason
-        assert res.link_ratio > 0.2
+        assert res.link_ratio > 0.2 and res.step_ratio < 1.5
 
 
 def test_invalid_input_raises_value_error(tmp_path):

@@ -98,13 +98,17 @@ class SfMConfig:
     # verified between them (`link_ratio`, min over consecutive pairs). Measured (2026-12-15): good
     # models 0.66-0.81 (synthetic car, 41-46 frames), 0.28 (a weakly textured one, 0.6 deg), 0.70
     # (real hand-held RedKitchen video); models 14-123 deg wrong 0.00-0.12 (weakly textured
-    # synthetic cars with estimated intrinsics). The camera-step ratio (largest / median step) is
-    # reported but off by default: the hand-held RedKitchen video's good model has 2.54 (its
-    # reference path 5.3: people do not walk evenly) and it missed a 14 deg wrong model (1.06).
+    # synthetic cars with estimated intrinsics). The camera-step ratio (largest / median step)
+    # only guards against gross jumps by default: good real models reach 2.54 (hand-held
+    # RedKitchen video; its reference path 5.3: people do not walk evenly) and 5.0 (templeSR photo
+    # ring), and it missed a 14 deg wrong model (1.06); but wrong models whose rotations are right
+    # and whose camera centres collapsed (43-47 deg error after Sim(3), every relative rotation
+    # within 8 deg, link ratio 0.24-0.33) have 26 and 287 (weakly textured cars re-rendered with a
+    # turned room, 2026-12-15, benchmarks/bench_sfm_checks.py).
     min_registered_fraction: float = 0.5  # registered / input frames
     min_points_per_image: float = 15.0  # mean 3D points seen per registered image
     min_link_ratio: float = 0.2  # weakest consecutive pair: shared 3D points / verified matches
-    max_step_ratio: float = float("inf")  # largest / median camera step (e.g. 1.5 for an even capture)
+    max_step_ratio: float = 20.0  # largest / median camera step (e.g. 1.5 for an even capture)
 
 
 @dataclass

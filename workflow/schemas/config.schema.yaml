@@ -539,7 +539,7 @@ $defs:
       max_step_ratio:
         type: number
         description: largest / median camera step (e.g. 1.5 for an even capture)
-        default: .inf
+        default: 20.0
   dense:
     type: object
     additionalProperties: false

@@ -3,12 +3,14 @@
 Run from the repository root (prefix with ``nice`` on a shared machine)::
 
     python benchmarks/bench_sfm_checks.py [--out benchmarks/results/sfm_checks.csv] [--seeds 10]
+        [--split-at-breaks]
 
 Synthetic cars through frame extraction and COLMAP with *estimated* intrinsics (the setting in
 which the global mapper returns wrong models without failing, FACTS.md), in two settings:
 ``harsh`` (weak texture, 12-14 frames 25-30 degrees apart, 120x160) and ``default`` (the
-generator's defaults, 40-48 frames). Per model: the median rotation error after Sim(3) (ground
-truth), and what each check sees: ``link_ratio`` (the default jump check), ``step_ratio`` (the
+generator's defaults, 40-48 frames). Per model (after the default cut at breaks, ``breaks`` of
+them): the median and max rotation error of the registered frames after Sim(3) (ground truth),
+and what each check sees: ``link_ratio`` (the default jump check), ``step_ratio`` (the
 old one, off by default), ``points_per_image``, and the default verdict.
 """
 
@@ -34,20 +36,22 @@ SETTINGS = {
 }
 
 
-def one(setting: str, seed: int, root: Path) -> dict:
+def one(setting: str, seed: int, root: Path, split: bool = False) -> dict:
     w = root / f"{setting}{seed}"
     synth.generate_sequence("car", seed, w / "seq", w / "gt", synth.SynthConfig(**SETTINGS[setting]), seed=seed)
     extract_frames(w / "seq" / seqio.VIDEO, w / "images", seqio.read_intrinsics(w / "seq" / seqio.INTRINSICS),
                    FramesConfig(max_frames=None, select_sharpest=False))
-    res = run_sfm(w / "images", w / "sfm", None, SfMConfig(threads=2))
+    res = run_sfm(w / "images", w / "sfm", None, SfMConfig(threads=2, split_at_breaks=split))
     cams = seqio.read_cameras(w / "gt" / seqio.CAMERAS)
     m = res.registered
     row = {"setting": setting, "seed": seed, "n_frames": len(m), "registered": int(m.sum()),
            "link_ratio": res.link_ratio, "step_ratio": res.step_ratio, "points_per_image": res.points_per_image,
-           "status": res.status, "reason": res.reason, "rot_err_med_deg": float("nan")}
+           "breaks": len(res.breaks), "status": res.status, "reason": res.reason,
+           "rot_err_med_deg": float("nan"), "rot_err_max_deg": float("nan")}
     if m.sum() >= 3:
         a = align_poses_sim3(res.R[m], res.T[m], cams["R"][m], cams["T"][m])
-        row["rot_err_med_deg"] = float(np.median(np.degrees(geodesic_angle(a["R"], cams["R"][m]))))
+        e = np.degrees(geodesic_angle(a["R"], cams["R"][m]))
+        row["rot_err_med_deg"], row["rot_err_max_deg"] = float(np.median(e)), float(e.max())
     return row
 
 
@@ -55,14 +59,15 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="benchmarks/results/sfm_checks.csv")
     ap.add_argument("--seeds", type=int, default=10, help="harsh seeds 0..N-1 (default setting: 4 seeds)")
+    ap.add_argument("--split-at-breaks", action="store_true", help="SfMConfig.split_at_breaks (off by default)")
     a = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory(prefix="vpdr_sfm_checks_") as tmp:
         for seed in range(a.seeds):
-            rows.append(one("harsh", seed, Path(tmp)))
+            rows.append(one("harsh", seed, Path(tmp), a.split_at_breaks))
             print(rows[-1], flush=True)
         for seed in range(4):
-            rows.append(one("default", seed, Path(tmp)))
+            rows.append(one("default", seed, Path(tmp), a.split_at_breaks))
             print(rows[-1], flush=True)
     write_csv(a.out, rows)
 

@@ -14,7 +14,15 @@ import pytest
 from vpdr.frames import FramesConfig, extract_frames
 from vpdr.geometry import align_poses_sim3, camera_centre, geodesic_angle, intrinsics_matrix, look_at
 from vpdr.io import sequence as seqio
-from vpdr.reconstruct.sfm import SfMConfig, _diagnose, _step_ratio, link_ratio, run_sfm, sequential_pairs
+from vpdr.reconstruct.sfm import (
+    SfMConfig,
+    _diagnose,
+    _step_ratio,
+    link_ratio,
+    longest_unbroken_run,
+    run_sfm,
+    sequential_pairs,
+)
 
 # ------------------------------------------------------------------------------------------------
 # helpers
@@ -133,9 +141,10 @@ def test_default_checks_on_real_wrong_and_good_models(tmp_path, seed, kind):
     """Real COLMAP models of weakly textured cars with estimated intrinsics (benchmarks/
     bench_sfm_checks.py, the room turned by a random yaw):
 
-    - seed 9, a break: all 14 frames registered, the first pair's relative rotation 5.6 deg wrong
-      (the others <= 2 deg), an even path (step ratio 1.11: a step check cannot see it); the pair
-      shares 6% as many 3D points as COLMAP verified matches -> failed, the pair named;
+    - seed 9, a break: COLMAP registers all 14 frames, but frame 0 is 6.7 deg off (the first
+      pair's relative rotation 5.6 deg wrong, the others <= 2 deg), on an even path (step ratio
+      1.11: a step check cannot see it); the first pair shares 6% as many 3D points as COLMAP
+      verified matches -> failed, the pair named; with ``split_at_breaks`` frames 1-13 are kept;
     - seed 3, collapsed centres: every relative rotation within 8 deg and the link ratio 0.33, but
       the camera centres do not follow a path (step ratio 287; 47 deg error after Sim(3) on the
       centres) -> failed by the step ratio's gross-jump guard (20);
@@ -159,7 +168,14 @@ def test_default_checks_on_real_wrong_and_good_models(tmp_path, seed, kind):
     if kind == "break":
         assert rel[0] > 4.0 and np.median(rel[1:]) < 1.0 and res.step_ratio < 1.5, (rel, res.step_ratio)
         assert not res.ok and "the model breaks between frames 000000.png and 000001.png" in res.reason
-        assert res.link_ratio < 0.1
+        assert res.link_ratio < 0.1 and res.breaks == []
+        cut = run_sfm(tmp_path / "images", tmp_path / "sfm2", None, SfMConfig(threads=2, split_at_breaks=True))
+        k = cut.registered
+        assert cut.ok, cut.reason
+        assert cut.breaks == [("000000.png", "000001.png")] and not k[0] and k[1:].all()
+        a = align_poses_sim3(cut.R[k], cut.T[k], cams["R"][k], cams["T"][k])
+        assert np.degrees(geodesic_angle(a["R"], cams["R"][k])).max() < 3.0
+        assert cut.link_ratio > 0.2 and np.isnan(cut.R[0]).all() and cut.n_points3D[0] == 0
     elif kind == "collapse":
         assert rot > 30.0 and rel.max() < 8.0 and res.link_ratio > 0.2, (rot, rel, res.link_ratio)
         assert not res.ok and "camera path jumps" in res.reason and res.step_ratio > 20.0
@@ -380,3 +396,14 @@ def test_a_colmap_abort_is_a_failed_sequence_not_a_dead_workflow(tmp_path):
     res = out["res"]
     assert res.status == "failed" and "SIGABRT" in res.reason, res.reason
     assert res.registered.sum() == 0
+
+
+def test_longest_unbroken_run_cuts_at_breaks():
+    # 6 registered frames, 5 pairs; pair 1 is a break (2 / 40), pair 3 has too few matches to count
+    shared, inliers = np.array([30, 2, 25, 0, 20]), np.array([40, 40, 30, 5, 30])
+    assert longest_unbroken_run(shared, inliers, 15, 0.2)[:2] == (2, 6)
+    assert longest_unbroken_run(shared, inliers, 15, 0.2)[2].tolist() == [1]
+    # no break: everything; breaks at both ends: the middle; equal runs: the earliest
+    assert longest_unbroken_run(shared[[0, 2]], inliers[[0, 2]], 15, 0.2)[:2] == (0, 3)
+    assert longest_unbroken_run(np.array([1, 30, 30, 1]), np.array([40, 40, 40, 40]), 15, 0.2)[:2] == (1, 4)
+    assert longest_unbroken_run(np.array([30, 1, 30]), np.array([40, 40, 40]), 15, 0.2)[:2] == (0, 2)

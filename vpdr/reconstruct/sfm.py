@@ -109,6 +109,13 @@ class SfMConfig:
     min_points_per_image: float = 15.0  # mean 3D points seen per registered image
     min_link_ratio: float = 0.2  # weakest consecutive pair: shared 3D points / verified matches
     max_step_ratio: float = 20.0  # largest / median camera step (e.g. 1.5 for an even capture)
+    # At a break (a consecutive pair under min_link_ratio), keep the longest unbroken run of
+    # registered frames (the others unregistered) instead of failing the sequence; the registered
+    # fraction checks then decide. Off by default: on 16 weakly textured cars (bench_sfm_checks.py,
+    # 2026-12-15) it saved 4 good models (1.4-1.6 deg median, one end frame 4-49 deg off) but let 2
+    # wrong ones through the quality gate's registered fraction (11/12 frames 40 deg wrong, 11/13
+    # 7 deg): a run without a weak link is not necessarily right.
+    split_at_breaks: bool = False
 
 
 @dataclass
@@ -137,6 +144,8 @@ class SfMResult:
         link_ratio: min of link_shared / link_inliers over the pairs with at least
             ``min_num_inliers`` verified matches (NaN when there is none); weakest_link: the image
             names of that pair.
+        breaks: image-name pairs where the model broke and was cut (``split_at_breaks``); the
+            frames outside the kept run are unregistered (the link arrays cover the kept run).
         status: "ok" or "failed"; reason: why it failed ("" when ok).
         timings: seconds of "extraction", "matching", "mapping" (child process wall clock).
         log: COLMAP's log text.
@@ -170,6 +179,7 @@ class SfMResult:
     link_inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     link_ratio: float = float("nan")
     weakest_link: tuple[str, str] = ("", "")
+    breaks: list = field(default_factory=list)
 
     @property
     def registered_fraction(self) -> float:
@@ -259,6 +269,27 @@ def link_ratio(shared: np.ndarray, inliers: np.ndarray, min_inliers: int) -> tup
     r = shared[use] / inliers[use]
     k = int(np.argmin(r))
     return float(r[k]), int(use[k])
+
+
+def longest_unbroken_run(shared: np.ndarray, inliers: np.ndarray, min_inliers: int,
+                         min_ratio: float) -> tuple[int, int, np.ndarray]:
+    """The longest run of consecutive registered frames with no break between them.
+
+    Args:
+        shared, inliers: (P,) per consecutive registered pair, as in :func:`link_ratio`.
+        min_inliers: pairs with fewer verified matches are no evidence of a break.
+        min_ratio: a pair whose shared / inliers is below this is a break.
+
+    Returns:
+        (start, stop): the run is registered frames ``start .. stop - 1`` (indices among the P + 1
+        registered frames; the earliest of equally long runs), and the (B,) indices of the break pairs.
+    """
+    shared, inliers = np.asarray(shared, np.float64), np.asarray(inliers, np.float64)
+    ok = inliers >= max(min_inliers, 1)
+    brk = np.flatnonzero(ok & (shared < min_ratio * np.maximum(inliers, 1)))
+    edges = np.concatenate([[0], brk + 1, [len(shared) + 1]])
+    k = int(np.argmax(np.diff(edges)))
+    return int(edges[k]), int(edges[k + 1]), brk
 
 
 def _diagnose(res: dict, cfg: SfMConfig, log_text: str) -> str:
@@ -402,6 +433,21 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
         "registered": d["registered"].astype(bool),
         "R": d["R"], "T": d["T"],
     }
+    breaks = []
+    if cfg.split_at_breaks and len(d["link_shared"]) and not info.get("error"):
+        a, b, brk = longest_unbroken_run(d["link_shared"], d["link_inliers"], cfg.min_num_inliers,
+                                         cfg.min_link_ratio)
+        if len(brk):
+            idx = np.flatnonzero(res["registered"])
+            breaks = [(names[idx[j]], names[idx[j + 1]]) for j in brk]
+            drop = np.concatenate([idx[:a], idx[b:]])
+            res["registered"][drop] = False
+            res["R"][drop], res["T"][drop] = np.nan, np.nan
+            d["n_points3D"][drop] = 0
+            d["link_shared"], d["link_inliers"] = d["link_shared"][a:b - 1], d["link_inliers"][a:b - 1]
+            log.warning("SfM on %s: the model breaks between %s; kept the %d frames %s..%s of %d registered",
+                        image_dir, ", ".join(f"{x} and {y}" for x, y in breaks), b - a, names[idx[a]],
+                        names[idx[b - 1]], len(idx))
     res["step_ratio"] = _step_ratio(res["R"], res["T"], res["registered"], source_frames)
     k_reg = int(res["registered"].sum())
     res["points_per_image"] = float(d["n_points3D"][res["registered"]].mean()) if k_reg else 0.0
@@ -421,7 +467,7 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
         status="failed" if reason else "ok", reason=reason, timings=timings, log=log_text,
         model_dir=info.get("model_dir", ""), link_shared=d["link_shared"].astype(np.int64),
         link_inliers=d["link_inliers"].astype(np.int64), link_ratio=res["link_ratio"],
-        weakest_link=res["weakest_link"],
+        weakest_link=res["weakest_link"], breaks=breaks,
     )
     if reason:
         log.warning("SfM on %s: %s", image_dir, reason)

@@ -540,6 +540,15 @@ $defs:
         type: number
         description: largest / median camera step (e.g. 1.5 for an even capture)
         default: 20.0
+      split_at_breaks:
+        type: boolean
+        description: 'At a break (a consecutive pair under min_link_ratio), keep the longest unbroken
+          run of registered frames (the others unregistered) instead of failing the sequence; the registered
+          fraction checks then decide. Off by default: on 16 weakly textured cars (bench_sfm_checks.py,
+          2026-12-15) it saved 4 good models (1.4-1.6 deg median, one end frame 4-49 deg off) but let
+          2 wrong ones through the quality gate''s registered fraction (11/12 frames 40 deg wrong, 11/13
+          7 deg): a run without a weak link is not necessarily right.'
+        default: false
   dense:
     type: object
     additionalProperties: false

@@ -44,6 +44,13 @@ def test_backgrounds_and_objects_are_replaced_where_the_mask_says():
     removed, _ = edited_images(ts, "object removed")
     np.testing.assert_array_equal(removed[~m], ts.images[~m])
     assert len(np.unique(removed[m].reshape(-1, 3), axis=0)) == 1
+    boxed, _ = edited_images(ts, "object box removed")
+    for i in range(len(ts)):
+        vs, us = np.nonzero(m[i])
+        inside = np.zeros_like(m[i])
+        inside[vs.min():vs.max() + 1, us.min():us.max() + 1] = True
+        np.testing.assert_array_equal(boxed[i][~inside], ts.images[i][~inside])
+        assert len(np.unique(boxed[i][inside].reshape(-1, 3), axis=0)) == 1
     other, _ = edited_images(ts, "other background")
     j = (np.arange(len(ts)) + len(ts) // 2) % len(ts)
     for i in range(len(ts)):

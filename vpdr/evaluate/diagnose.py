@@ -4,13 +4,17 @@ A network trained from videos can learn the camera pose from the *scene* around 
 background moves with the camera as rigidly as the object does, and the relative-pose losses
 reward any cue), which does not carry over to single images of other objects in other scenes.
 :func:`background_dependence` measures it with the ground-truth object masks of a test set: the
-same images with the background replaced (grey, or another image's), with the object removed,
-and cropped around the object as the single-image protocol crops (the pose is unchanged by a
-crop: only K changes, and the network does not see K). Each variant is scored with the same
+same images with the background replaced (grey, or another image's), with the object (or its
+box) removed, cropped around the object as the single-image protocol crops (the pose is
+unchanged by a crop: only K changes, and the network does not see K), and, given the training
+intrinsics, resampled to them (the same camera with the training cameras' K; uncovered borders
+in the mean colour). Each variant is scored with the same
 table-1 metrics (:func:`vpdr.evaluate.run.pose_metrics`, T_G refitted per variant).
 
 Reading it: a network that looks at the object keeps its error with another background and loses
-it with the object removed; one that reads the scene does the opposite.
+it with the object's box removed; one that reads the scene does the opposite. Pasting an object on
+another background, or on grey, is also unlike every training image, so a loss there is an upper
+bound on the background's share.
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ from vpdr.evaluate.testsets import TestSet
 from vpdr.geometry import scale_intrinsics
 from vpdr.synth.testset import crop_and_resize, crop_box
 
-VARIANTS = ("original", "grey background", "other background", "object removed", "object crop")
+VARIANTS = ("original", "grey background", "other background", "object removed", "object box removed",
+            "object crop")
 TRAINING_INTRINSICS = "training intrinsics"
 
 
@@ -46,6 +51,8 @@ def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1,
         variant: one of :data:`VARIANTS`. "grey background" / "object removed" fill with the
             test set's mean colour; "other background" takes image ``(i + N // 2) mod N``'s
             background (images of other sequences where the set is grouped by sequence);
+            "object removed" keeps the silhouette (its outline is an object cue), "object box
+            removed" fills the mask's bounding box (background only, up to the box's shape);
             "object crop" crops the object's mask box enlarged by ``crop_margin``, widened to the
             image's aspect and resized to the image size (the single-image protocol's crop);
             "training intrinsics" resamples each image to ``K_train`` (3, 3), the training
@@ -66,6 +73,13 @@ def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1,
         return _fill(imgs, ~m, mean), ts.K
     if variant == "object removed":
         return _fill(imgs, m, mean), ts.K
+    if variant == "object box removed":
+        box = np.zeros_like(m)
+        for i, mk in enumerate(m):
+            vs, us = np.nonzero(mk)
+            if len(us):
+                box[i, vs.min():vs.max() + 1, us.min():us.max() + 1] = True
+        return _fill(imgs, box, mean), ts.K
     if variant == "other background":
         j = (np.arange(len(imgs)) + len(imgs) // 2) % len(imgs)
         return _fill(imgs, ~m, imgs[j]), ts.K

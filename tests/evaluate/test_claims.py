@@ -33,7 +33,6 @@ def test_each_ordering_is_judged_from_the_numbers(tmp_path):
     assert v[("NoProb is worse than the full model", "e_R", "VpDR-Net-NoProb", "VpDR-Net")] == "holds"
     assert v[("NoDepth is worse than the full model", "e_R", "VpDR-Net-NoDepth", "VpDR-Net")] == "fails"
     assert v[("NoAug is worse than the full model", "e_R", "VpDR-Net-NoAug", "VpDR-Net")] == "missing"
-    assert v[("confidence ranks accuracy (AP above random)", "AP_eR", "VpDR-Net", "VpDR-Net-NoProb")] == "holds"
     assert v[("VpDR-Net completion beats retrieval", "mVIoU", "VpDR-Net", "Aubry et al. (retrieval)")] == "holds"
     assert v[("VpDR-Net completion beats retrieval", "mD_pcl", "VpDR-Net", "Aubry et al. (retrieval)")] == "holds"
     depth = "confident depth is more accurate (RMS at 0.10)"
@@ -45,7 +44,7 @@ def test_cli_writes_the_checks_and_rejects_a_missing_folder(tmp_path, capsys):
     _tables(tmp_path)
     assert main([str(tmp_path), "--out", str(tmp_path / "claims.csv")]) == 0
     out = pd.read_csv(tmp_path / "claims.csv")
-    assert len(out) == 10 and set(out["verdict"]) == {"holds", "fails", "missing"}
-    assert "6 hold, 3 fail, 1 missing" in capsys.readouterr().out
+    assert len(out) == 9 and set(out["verdict"]) == {"holds", "fails", "missing"}
+    assert "5 hold, 3 fail, 1 missing" in capsys.readouterr().out
     assert main([str(tmp_path / "nope")]) == 2
     assert "not a folder" in capsys.readouterr().err

@@ -6,10 +6,13 @@ class and test set:
 
 - pose (table 1): VpDR-Net has lower e_R and lower e_C than "VPNet + aligned";
 - ablation (table 3): each of NoProb, NoDepth, NoAug has higher e_R than the full model;
-- confidence (table 1's AP columns): VpDR-Net's AP_eR is above NoProb's (random confidences);
 - completion (tables 2, A): VpDR-Net has higher mVIoU and lower mD_pcl than retrieval;
 - depth (figure 4): over the most confident ``depth_fraction`` of the pixels, VpDR-Net's RMS
   error is below BerHu-Net's and below its own with random confidences (VpDR-Net-Rand).
+
+Not checked: whether the confidences rank accuracy. NoProb's AP (random confidences) is its own
+fraction of accurate predictions, not the full model's, so the tables cannot tell it; depth's
+random-confidence rows (VpDR-Net-Rand) can, and are checked.
 
 A check whose rows are missing (a method not run) is reported as ``missing``, not as a failure.
 """
@@ -69,9 +72,6 @@ def check_claims(tables_dir, depth_fraction: float = 0.1) -> list[dict]:
                 # the claim is about the ablation being worse: the full model is the "baseline" to beat
                 rows.append(_row(f"{a} is worse than the full model", c, s, _value(abl, f"VpDR-Net-{a}", "e_R", **w),
                                  full, False, f"VpDR-Net-{a}", "VpDR-Net", "e_R"))
-            rows.append(_row("confidence ranks accuracy (AP above random)", c, s,
-                             _value(abl, "VpDR-Net", "AP_eR", **w), _value(abl, "VpDR-Net-NoProb", "AP_eR", **w),
-                             False, "VpDR-Net", "VpDR-Net-NoProb", "AP_eR"))
     if (d / "completion.csv").exists():
         com = pd.read_csv(d / "completion.csv")
         for (c, s), _ in com.groupby(["class", "test_set"]):

@@ -20,6 +20,20 @@ def median_time(fn, repeats: int):
     return float(np.median(times)), value
 
 
+def cpu_name() -> str:
+    """The CPU model (``/proc/cpuinfo``'s "model name", else ``platform.processor()``): results that
+    differ between machines (COLMAP on hard input) are recorded with it."""
+    import platform
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def write_csv(path, rows: list[dict], keys: list[str] | None = None) -> Path:
     """Write ``rows`` with columns ``keys`` (default: every key, in first-seen order)."""
     if keys is None:

@@ -3,7 +3,7 @@
 Run from the repository root (prefix with ``nice`` on a shared machine)::
 
     python benchmarks/bench_sfm_checks.py [--out benchmarks/results/sfm_checks.csv] [--seeds 10]
-        [--split-at-breaks]
+        [--split-at-breaks] [--threads 2] [--default-seeds 4]
 
 Synthetic cars through frame extraction and COLMAP with *estimated* intrinsics (the setting in
 which the global mapper returns wrong models without failing, FACTS.md), in two settings:
@@ -21,7 +21,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from _bench import write_csv
+from _bench import cpu_name, write_csv
 
 from vpdr import synth
 from vpdr.frames import FramesConfig, extract_frames
@@ -36,15 +36,16 @@ SETTINGS = {
 }
 
 
-def one(setting: str, seed: int, root: Path, split: bool = False) -> dict:
+def one(setting: str, seed: int, root: Path, split: bool = False, threads: int = 2) -> dict:
     w = root / f"{setting}{seed}"
     synth.generate_sequence("car", seed, w / "seq", w / "gt", synth.SynthConfig(**SETTINGS[setting]), seed=seed)
     extract_frames(w / "seq" / seqio.VIDEO, w / "images", seqio.read_intrinsics(w / "seq" / seqio.INTRINSICS),
                    FramesConfig(max_frames=None, select_sharpest=False))
-    res = run_sfm(w / "images", w / "sfm", None, SfMConfig(threads=2, split_at_breaks=split))
+    res = run_sfm(w / "images", w / "sfm", None, SfMConfig(threads=threads, split_at_breaks=split))
     cams = seqio.read_cameras(w / "gt" / seqio.CAMERAS)
     m = res.registered
-    row = {"setting": setting, "seed": seed, "n_frames": len(m), "registered": int(m.sum()),
+    row = {"setting": setting, "seed": seed, "threads": threads, "cpu": cpu_name(), "n_frames": len(m),
+           "registered": int(m.sum()),
            "link_ratio": res.link_ratio, "step_ratio": res.step_ratio, "points_per_image": res.points_per_image,
            "breaks": len(res.breaks), "status": res.status, "reason": res.reason,
            "rot_err_med_deg": float("nan"), "rot_err_max_deg": float("nan")}
@@ -59,15 +60,17 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="benchmarks/results/sfm_checks.csv")
     ap.add_argument("--seeds", type=int, default=10, help="harsh seeds 0..N-1 (default setting: 4 seeds)")
+    ap.add_argument("--threads", type=int, default=2, help="SfMConfig.threads (COLMAP's thread count)")
+    ap.add_argument("--default-seeds", type=int, default=4, help="default-texture seeds 0..N-1")
     ap.add_argument("--split-at-breaks", action="store_true", help="SfMConfig.split_at_breaks (off by default)")
     a = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory(prefix="vpdr_sfm_checks_") as tmp:
         for seed in range(a.seeds):
-            rows.append(one("harsh", seed, Path(tmp), a.split_at_breaks))
+            rows.append(one("harsh", seed, Path(tmp), a.split_at_breaks, a.threads))
             print(rows[-1], flush=True)
-        for seed in range(4):
-            rows.append(one("default", seed, Path(tmp), a.split_at_breaks))
+        for seed in range(a.default_seeds):
+            rows.append(one("default", seed, Path(tmp), a.split_at_breaks, a.threads))
             print(rows[-1], flush=True)
     write_csv(a.out, rows)
 

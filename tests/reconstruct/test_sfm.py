@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 
 from vpdr.frames import FramesConfig, extract_frames
-from vpdr.geometry import align_poses_sim3, camera_centre, geodesic_angle, intrinsics_matrix, look_at
+from vpdr.geometry import align_poses_sim3, camera_centre, geodesic_angle, intrinsics_matrix, look_at, so3_exp
 from vpdr.io import sequence as seqio
 from vpdr.reconstruct.sfm import (
     SfMConfig,
     _diagnose,
     _step_ratio,
+    check_model,
     link_ratio,
     longest_unbroken_run,
     run_sfm,
@@ -129,60 +130,167 @@ def test_link_ratio_skips_unmatched_pairs_and_finds_the_weakest():
     assert np.isnan(r) and k == -1
 
 
-# weakly textured, 12-14 frames 25-30 deg apart, 120x160, estimated intrinsics: a setting where the
-# global mapper returns wrong models without failing (seeds 0..9: 5 wrong by 14-123 deg)
-HARSH = dict(n_frames=(12, 14), max_step_deg=0, height=120, width=160, texture_scales=(2.0, 6.0, 12.0),
-             gt_points=2000)
+# ------------------------------------------------------------------------------------------------
+# the wrong-model checks on faults injected into a good real COLMAP model
+#
+# Which wrong model COLMAP returns on hard input changes from one CPU to the next (weakly textured
+# renders: benchmarks/bench_sfm_checks.py, README "Repeatability"), so these tests do not pin what
+# one seed does on hard input. They take the default synthetic car's real COLMAP model (within
+# 0.35 deg of the truth on every machine measured), break it in a known way with pycolmap, let
+# COLMAP's own observation filter drop what no longer fits (as it does after bundle adjustment),
+# and run the same checks run_sfm runs (check_model) against the real database.
+
+
+def _car_model(tmp_path_factory):
+    """The synthetic car's SfM result, its COLMAP model (a fresh copy), database and ground truth."""
+    import pycolmap
+
+    res, sf, cams, meta, root = synth_car_sfm(tmp_path_factory)
+    return res, pycolmap.Reconstruction(res.model_dir), root / "sfm" / "database.db", sf, cams, meta
+
+
+def _move_cameras(rec, image_ids, Rh: np.ndarray, th: np.ndarray) -> None:
+    """Move the cameras of ``image_ids`` with the world motion x' = Rh x + th (g' = g h^-1)."""
+    import pycolmap
+
+    for iid in image_ids:
+        img = rec.images[iid]
+        g = img.cam_from_world()
+        R = g.rotation.matrix() @ Rh.T
+        T = g.translation - R @ th
+        rec.frames[img.frame_id].set_cam_from_world(img.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R), T))
+
+
+def _filter_like_colmap(rec) -> int:
+    """COLMAP's post-bundle-adjustment filter (its mapper's defaults: 4 px, 1.5 deg)."""
+    import pycolmap
+
+    return pycolmap.ObservationManager(rec).filter_all_points3D(4.0, 1.5)
+
+
+def _image_ids_from(rec, names: list[str], first: int) -> set[int]:
+    return {iid for iid, im in rec.images.items() if im.has_pose and names.index(im.name) >= first}
+
+
+def _rigid_break(rec, names: list[str], first: int, angle_deg: float) -> None:
+    """Frames ``first``.. turn rigidly about the points' centroid with their 3D points: two
+    consistent parts glued wrongly, the break between frames first - 1 and first. A track seen by
+    both parts is split in two (each part triangulated its own, as in a model that broke)."""
+    import pycolmap
+
+    after = _image_ids_from(rec, names, first)
+    c = np.mean([p.xyz for p in rec.points3D.values()], axis=0)
+    Rh = so3_exp(np.radians(angle_deg) * np.array([0.6, 0.0, 0.8]))
+    th = c - Rh @ c
+    _move_cameras(rec, after, Rh, th)
+    for pid in list(rec.points3D):
+        p = rec.points3D[pid]
+        els = [(el.image_id, el.point2D_idx) for el in p.track.elements]
+        late = [e for e in els if e[0] in after]
+        if len(late) == len(els):
+            p.xyz = Rh @ p.xyz + th
+        elif late:
+            xyz, color = p.xyz.copy(), p.color.copy()
+            rec.delete_point3D(pid)
+            for part, x in (([e for e in els if e[0] not in after], xyz), (late, Rh @ xyz + th)):
+                if len(part) >= 2:
+                    rec.add_point3D(x, pycolmap.Track([pycolmap.TrackElement(*e) for e in part]), color)
+    _filter_like_colmap(rec)
+
+
+def _rotation_errors(res, cams, sf) -> np.ndarray:
+    """Per registered frame rotation error (deg) after Sim(3) to the ground truth."""
+    m = res.registered
+    a = align_poses_sim3(res.R[m], res.T[m], cams["R"][sf][m], cams["T"][sf][m])
+    return np.degrees(geodesic_angle(a["R"], cams["R"][sf][m]))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed, kind", [(9, "break"), (3, "collapse"), (4, "good")])
-def test_default_checks_on_real_wrong_and_good_models(tmp_path, seed, kind):
-    """Real COLMAP models of weakly textured cars with estimated intrinsics (benchmarks/
-    bench_sfm_checks.py, the room turned by a random yaw):
+def test_check_model_is_run_sfms_check_and_keeps_a_good_model(tmp_path_factory):
+    """check_model on run_sfm's own model gives run_sfm's verdict and figures; COLMAP's filter alone
+    does not make a good model look broken (the control for the faults below)."""
+    res, rec, db, sf, cams, _ = _car_model(tmp_path_factory)
+    same = check_model(res.model_dir, db, res.image_names, SfMConfig(), source_frames=sf)
+    assert res.ok and same.ok, (res.reason, same.reason)
+    np.testing.assert_array_equal(same.R, res.R)
+    np.testing.assert_array_equal(same.link_shared, res.link_shared)
+    np.testing.assert_array_equal(same.link_inliers, res.link_inliers)
+    assert same.link_ratio == res.link_ratio and same.step_ratio == res.step_ratio
+    _filter_like_colmap(rec)
+    kept = check_model(rec, db, res.image_names, SfMConfig(), source_frames=sf)
+    assert kept.ok, kept.reason
+    assert kept.link_ratio > 0.5 and kept.step_ratio < 1.5
+    assert np.median(_rotation_errors(kept, cams, sf)) < 1.0
 
-    - seed 9, a break: COLMAP registers all 14 frames, but frame 0 is 6.7 deg off (the first
-      pair's relative rotation 5.6 deg wrong, the others <= 2 deg), on an even path (step ratio
-      1.11: a step check cannot see it); the first pair shares 6% as many 3D points as COLMAP
-      verified matches -> failed, the pair named; with ``split_at_breaks`` frames 1-13 are kept;
-    - seed 3, collapsed centres: every relative rotation within 8 deg and the link ratio 0.33, but
-      the camera centres do not follow a path (step ratio 287; 47 deg error after Sim(3) on the
-      centres) -> failed by the step ratio's gross-jump guard (20);
-    - seed 4, good: 1.5 deg median, link 0.29, kept.
-    """
-    synth = pytest.importorskip("vpdr.synth", reason="vpdr.synth (the generator) is not available")
-    synth.generate_sequence("car", seed, tmp_path / "seq", tmp_path / "gt", synth.SynthConfig(**HARSH), seed=seed)
-    intr = seqio.read_intrinsics(tmp_path / "seq" / seqio.INTRINSICS)
-    extract_frames(tmp_path / "seq" / seqio.VIDEO, tmp_path / "images", intr,
-                   FramesConfig(max_frames=None, select_sharpest=False))
-    res = run_sfm(tmp_path / "images", tmp_path / "sfm", None, SfMConfig(threads=2))
-    cams = seqio.read_cameras(tmp_path / "gt" / seqio.CAMERAS)
-    m = res.registered
-    assert m.sum() >= 12
-    C = camera_centre(cams["R"], cams["T"])
-    radius = float(np.median(np.linalg.norm(C - C.mean(0), axis=1)))
-    rot, _, _ = pose_errors(res, cams["R"], cams["T"], radius)
-    Rg, Re = cams["R"][m], res.R[m]
+
+@pytest.mark.slow
+def test_a_rigid_break_is_failed_and_cut(tmp_path_factory):
+    """A 15 deg rigid break a third of the way round: failed, the pair named; with split_at_breaks
+    the longer side is kept and is right."""
+    res, rec, db, sf, cams, _ = _car_model(tmp_path_factory)
+    names = res.image_names
+    first = len(names) // 3
+    _rigid_break(rec, names, first, 15.0)
+    broken = check_model(rec, db, names, SfMConfig(), source_frames=sf)
+    err = _rotation_errors(broken, cams, sf)
+    assert err.max() > 5.0, err  # the fault is real: the model is wrong against the ground truth
+    assert not broken.ok and f"breaks between frames {names[first - 1]} and {names[first]}" in broken.reason
+    assert broken.link_ratio < 0.05 and broken.weakest_link == (names[first - 1], names[first])
+    cut = check_model(rec, db, names, SfMConfig(split_at_breaks=True), source_frames=sf)
+    assert cut.ok, cut.reason
+    assert cut.breaks == [(names[first - 1], names[first])]
+    assert not cut.registered[:first].any() and cut.registered[first:].sum() == res.registered[first:].sum()
+    assert _rotation_errors(cut, cams, sf).max() < 1.0
+    assert np.isnan(cut.R[:first]).all() and (cut.n_points3D[:first] == 0).all()
+
+
+@pytest.mark.slow
+def test_collapsed_camera_centres_are_failed_by_the_step_guard(tmp_path_factory):
+    """Right rotations, centres of the middle 60% of the path pulled onto a point (the collapsed
+    models COLMAP returned on weakly textured cars, bench_sfm_checks.py). The observations are
+    left as they are, as in those models, whose link ratio (0.24-0.33) passed: only the camera-step
+    guard can see this fault."""
+    res, rec, db, sf, cams, meta = _car_model(tmp_path_factory)
+    names = res.image_names
+    n = len(names)
+    mid = {iid for iid, im in rec.images.items() if 0.2 * n <= names.index(im.name) < 0.8 * n}
+    C = {iid: rec.images[iid].projection_center() for iid in mid}
+    c = np.mean([im.projection_center() for im in rec.images.values()], axis=0)
+    for iid in mid:  # centre C pulled to c + 0.02 (C - c), rotation kept
+        _move_cameras(rec, [iid], np.eye(3), 0.98 * (c - C[iid]))
+    bad = check_model(rec, db, names, SfMConfig(), source_frames=sf)
+    m = bad.registered
+    Rg, Re = cams["R"][sf][m], bad.R[m]
     rel = np.degrees(geodesic_angle(Re[1:] @ np.swapaxes(Re[:-1], 1, 2), Rg[1:] @ np.swapaxes(Rg[:-1], 1, 2)))
-    assert len(res.link_shared) == len(res.link_inliers) == m.sum() - 1
-    if kind == "break":
-        assert rel[0] > 4.0 and np.median(rel[1:]) < 1.0 and res.step_ratio < 1.5, (rel, res.step_ratio)
-        assert not res.ok and "the model breaks between frames 000000.png and 000001.png" in res.reason
-        assert res.link_ratio < 0.1 and res.breaks == []
-        cut = run_sfm(tmp_path / "images", tmp_path / "sfm2", None, SfMConfig(threads=2, split_at_breaks=True))
-        k = cut.registered
-        assert cut.ok, cut.reason
-        assert cut.breaks == [("000000.png", "000001.png")] and not k[0] and k[1:].all()
-        a = align_poses_sim3(cut.R[k], cut.T[k], cams["R"][k], cams["T"][k])
-        assert np.degrees(geodesic_angle(a["R"], cams["R"][k])).max() < 3.0
-        assert cut.link_ratio > 0.2 and np.isnan(cut.R[0]).all() and cut.n_points3D[0] == 0
-    elif kind == "collapse":
-        assert rot > 30.0 and rel.max() < 8.0 and res.link_ratio > 0.2, (rot, rel, res.link_ratio)
-        assert not res.ok and "camera path jumps" in res.reason and res.step_ratio > 20.0
-    else:
-        assert rot < 2.0, rot
-        assert res.ok, res.reason
-        assert res.link_ratio > 0.2 and res.step_ratio < 1.5
+    assert rel.max() < 1.0, rel.max()  # every relative rotation right ...
+    a = align_poses_sim3(bad.R[m], bad.T[m], Rg, cams["T"][sf][m])
+    centre = np.linalg.norm(camera_centre(a["R"], a["T"]) - camera_centre(Rg, cams["T"][sf][m]), axis=1)
+    assert np.median(centre) > 0.2 * meta["path_radius"]  # ... but the path is wrong
+    assert bad.link_ratio == res.link_ratio
+    assert not bad.ok and "camera path jumps" in bad.reason and bad.step_ratio > 20.0 * 5, bad.step_ratio
+
+
+@pytest.mark.slow
+def test_a_flipped_frame_is_a_break(tmp_path_factory):
+    """One frame turned 180 deg about its optical axis (centre kept): COLMAP's filter drops its
+    observations, and the link to its neighbours names it."""
+    res, rec, db, sf, cams, _ = _car_model(tmp_path_factory)
+    names = res.image_names
+    k = len(names) // 2
+    iid = next(i for i, im in rec.images.items() if im.name == names[k])
+    img = rec.images[iid]
+    import pycolmap
+
+    g = img.cam_from_world()
+    R = np.diag([-1.0, -1.0, 1.0]) @ g.rotation.matrix()
+    T = -R @ img.projection_center()
+    rec.frames[img.frame_id].set_cam_from_world(img.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R), T))
+    _filter_like_colmap(rec)
+    bad = check_model(rec, db, names, SfMConfig(), source_frames=sf)
+    err = _rotation_errors(bad, cams, sf)
+    assert err.max() > 170.0 and np.median(err) < 1.0
+    assert not bad.ok and names[k] in bad.weakest_link and bad.link_ratio < 0.05, (bad.reason, bad.link_ratio)
+    assert "the model breaks between frames" in bad.reason
 
 
 def test_invalid_input_raises_value_error(tmp_path):

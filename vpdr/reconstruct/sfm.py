@@ -340,7 +340,7 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
     Raises:
         ValueError for invalid input: missing folder, fewer than 2 frames, bad K or config.
     """
-    from vpdr.geometry.camera import colmap_to_opencv_intrinsics, opencv_to_colmap_intrinsics
+    from vpdr.geometry.camera import opencv_to_colmap_intrinsics
     from vpdr.io.sequence import list_frames
 
     cfg = cfg or SfMConfig()
@@ -429,6 +429,65 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
     with np.load(out, allow_pickle=False) as z:
         d = {k: z[k] for k in z.files}
     info = json.loads(str(d.pop("info")))
+    info["timings"] = dict(info["timings"], total=wall)
+    return _checked_result(names, d, info, cfg, source_frames, log_text, image_dir)
+
+
+def check_model(model, database, image_names, cfg: SfMConfig | None = None,
+                source_frames: np.ndarray | None = None) -> SfMResult:
+    """The ground-truth-free checks of :func:`run_sfm` on an existing COLMAP model.
+
+    The same code :func:`run_sfm` runs on its own models: registered fraction, 3D points per image,
+    the weakest link between consecutive frames (3D points both see over the matches COLMAP
+    verified between them, read from ``database``), the camera-step guard, and with
+    ``cfg.split_at_breaks`` the cut at breaks. For a model made with COLMAP outside vpdr, or one
+    edited in memory (the tests inject faults into good models this way).
+
+    Args:
+        model: a ``pycolmap.Reconstruction`` or the folder of a COLMAP model (binary or text).
+        database: the COLMAP database the model was made from (its two-view geometries).
+        image_names: (N,) the frames of the sequence in temporal order (names in the model and the
+            database); frames the model does not hold count as unregistered.
+        cfg: check thresholds (``min_*``, ``max_step_ratio``, ``split_at_breaks``).
+        source_frames: (N,) source frame numbers for the step check; default 0..N-1.
+
+    Returns:
+        :class:`SfMResult` with ``status`` / ``reason`` as :func:`run_sfm` gives them (``mapper`` and
+        ``matching`` are empty: unknown here; ``n_pairs`` = verified pairs in the database).
+
+    Raises:
+        ValueError: a missing model folder or database, or a model image not in ``image_names``.
+    """
+    import pycolmap
+
+    cfg = cfg or SfMConfig()
+    names = list(image_names)
+    if source_frames is None:
+        source_frames = np.arange(len(names))
+    source_frames = np.asarray(source_frames)
+    if source_frames.shape != (len(names),):
+        raise ValueError(f"source_frames: expected shape ({len(names)},), got {source_frames.shape}")
+    if not Path(database).is_file():
+        raise ValueError(f"{database}: COLMAP database does not exist")
+    if not isinstance(model, pycolmap.Reconstruction):
+        if not Path(model).is_dir():
+            raise ValueError(f"{model}: COLMAP model folder does not exist")
+        model = pycolmap.Reconstruction(str(model))
+    d, info = _read_model(model, database, names)
+    db = pycolmap.Database.open(str(database))
+    try:
+        n_pairs = int(db.num_verified_image_pairs())
+    finally:
+        db.close()
+    info.update(matching="", n_pairs=n_pairs, timings={}, n_models=1, other_model_sizes=[], error="")
+    return _checked_result(names, d, info, cfg, source_frames, "", str(database), mapper="")
+
+
+def _checked_result(names, d: dict, info: dict, cfg: SfMConfig, source_frames, log_text: str, where,
+                    mapper: str | None = None) -> SfMResult:
+    """Apply the checks (and the optional cut at breaks) to a model read by :func:`_read_model`."""
+    from vpdr.geometry.camera import colmap_to_opencv_intrinsics
+
     res = {
         "registered": d["registered"].astype(bool),
         "R": d["R"], "T": d["T"],
@@ -446,7 +505,7 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
             d["n_points3D"][drop] = 0
             d["link_shared"], d["link_inliers"] = d["link_shared"][a:b - 1], d["link_inliers"][a:b - 1]
             log.warning("SfM on %s: the model breaks between %s; kept the %d frames %s..%s of %d registered",
-                        image_dir, ", ".join(f"{x} and {y}" for x, y in breaks), b - a, names[idx[a]],
+                        where, ", ".join(f"{x} and {y}" for x, y in breaks), b - a, names[idx[a]],
                         names[idx[b - 1]], len(idx))
     res["step_ratio"] = _step_ratio(res["R"], res["T"], res["registered"], source_frames)
     k_reg = int(res["registered"].sum())
@@ -455,25 +514,24 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
     res["link_ratio"], pair = link_ratio(d["link_shared"], d["link_inliers"], cfg.min_num_inliers)
     res["weakest_link"] = (reg_names[pair], reg_names[pair + 1]) if pair >= 0 else ("", "")
     reason = info.get("error", "") or _diagnose(res, cfg, log_text)
-    timings = dict(info["timings"], total=wall)
     result = SfMResult(
         image_names=names, R=res["R"], T=res["T"], registered=res["registered"],
         K=colmap_to_opencv_intrinsics(d["K_colmap"]), camera_model=info["camera_model"],
         camera_params=d["camera_params"], points3D=d["points3D"], points3D_rgb=d["points3D_rgb"],
         n_points3D=d["n_points3D"].astype(np.int64), mean_reprojection_error=float(info["mean_reproj"]),
         n_models=int(info["n_models"]), other_model_sizes=list(info["other_model_sizes"]),
-        mapper=cfg.mapper, matching=info["matching"], n_pairs=int(info["n_pairs"]),
+        mapper=cfg.mapper if mapper is None else mapper, matching=info["matching"], n_pairs=int(info["n_pairs"]),
         step_ratio=res["step_ratio"], points_per_image=res["points_per_image"],
-        status="failed" if reason else "ok", reason=reason, timings=timings, log=log_text,
+        status="failed" if reason else "ok", reason=reason, timings=dict(info["timings"]), log=log_text,
         model_dir=info.get("model_dir", ""), link_shared=d["link_shared"].astype(np.int64),
         link_inliers=d["link_inliers"].astype(np.int64), link_ratio=res["link_ratio"],
         weakest_link=res["weakest_link"], breaks=breaks,
     )
     if reason:
-        log.warning("SfM on %s: %s", image_dir, reason)
+        log.warning("SfM on %s: %s", where, reason)
     else:
-        log.info("SfM on %s: %d/%d registered, %d points, %.2f px reprojection error", image_dir,
-                 k_reg, n, len(result.points3D), result.mean_reprojection_error)
+        log.info("SfM on %s: %d/%d registered, %d points, %.2f px reprojection error", where,
+                 k_reg, len(names), len(result.points3D), result.mean_reprojection_error)
     return result
 
 
@@ -614,17 +672,9 @@ def _colmap_job(job: dict) -> None:
     timings["mapping"] = time.perf_counter() - t
 
     info = {"matching": matching, "n_pairs": n_pairs, "timings": timings, "n_models": len(models),
-            "other_model_sizes": [], "camera_model": "", "mean_reproj": float("nan"), "error": ""}
-    R = np.full((n, 3, 3), np.nan)
-    T = np.full((n, 3), np.nan)
-    registered = np.zeros(n, bool)
-    n_pts = np.zeros(n, np.int64)
-    K_colmap = np.full((3, 3), np.nan)
-    params = np.zeros(0)
-    link_shared = link_inliers = np.zeros(0, np.int64)
-    P = np.zeros((0, 3))
-    rgb = np.zeros((0, 3), np.uint8)
+            "other_model_sizes": [], "error": ""}
     if not models:
+        d, model_info = _read_model(None, db, names)
         info["error"] = "COLMAP returned no model"
         if n >= 1:
             info["error"] += " (no image pair with enough verified matches to start; too little texture?)"
@@ -641,31 +691,51 @@ def _colmap_job(job: dict) -> None:
         rec.write(str(model_dir))
         info["model_dir"] = str(model_dir)
         info["other_model_sizes"] = [int(models[k].num_reg_images()) for k in keys[1:]]
-        index = {name: i for i, name in enumerate(names)}
-        for img in rec.images.values():
-            if not img.has_pose:
-                continue
-            i = index[img.name]
-            cfw = img.cam_from_world()
-            R[i] = cfw.rotation.matrix()
-            T[i] = cfw.translation
-            registered[i] = True
-            n_pts[i] = img.num_points3D
-        cams = list(rec.cameras.values())
-        cam = cams[0]
-        K_colmap = np.asarray(cam.calibration_matrix(), dtype=np.float64)
-        params = np.asarray(cam.params, dtype=np.float64)
-        info["camera_model"] = str(cam.model_name)
-        info["mean_reproj"] = float(rec.compute_mean_reprojection_error())
-        link_shared, link_inliers = _links(rec, db, index)
-        pids = sorted(rec.points3D)
-        if pids:
-            P = np.array([rec.points3D[p].xyz for p in pids], dtype=np.float64)
-            rgb = np.array([rec.points3D[p].color for p in pids], dtype=np.uint8)
-    np.savez(job["out"] + ".tmp.npz", R=R, T=T, registered=registered, n_points3D=n_pts, K_colmap=K_colmap,
-             camera_params=params, points3D=P, points3D_rgb=rgb, link_shared=link_shared,
-             link_inliers=link_inliers, info=json.dumps(info))
+        d, model_info = _read_model(rec, db, names)
+    info.update(model_info)
+    np.savez(job["out"] + ".tmp.npz", **d, info=json.dumps(info))
     os.replace(job["out"] + ".tmp.npz", job["out"])
+
+
+def _read_model(rec, db_path, names: list[str]) -> tuple[dict, dict]:
+    """Cameras, points and links of a ``pycolmap.Reconstruction`` (None: nothing registered).
+
+    Returns:
+        (arrays, info): arrays R (N, 3, 3), T (N, 3) (NaN unregistered), registered (N,), n_points3D
+        (N,), K_colmap (3, 3) (COLMAP's +0.5 pixel centres), camera_params, points3D (P, 3),
+        points3D_rgb (P, 3), link_shared / link_inliers (k - 1,); info camera_model, mean_reproj.
+    """
+    n = len(names)
+    d = {"R": np.full((n, 3, 3), np.nan), "T": np.full((n, 3), np.nan), "registered": np.zeros(n, bool),
+         "n_points3D": np.zeros(n, np.int64), "K_colmap": np.full((3, 3), np.nan), "camera_params": np.zeros(0),
+         "points3D": np.zeros((0, 3)), "points3D_rgb": np.zeros((0, 3), np.uint8),
+         "link_shared": np.zeros(0, np.int64), "link_inliers": np.zeros(0, np.int64)}
+    info = {"camera_model": "", "mean_reproj": float("nan")}
+    if rec is None:
+        return d, info
+    index = {name: i for i, name in enumerate(names)}
+    for img in rec.images.values():
+        if not img.has_pose:
+            continue
+        if img.name not in index:
+            raise ValueError(f"model image {img.name!r} is not one of the sequence's frames")
+        i = index[img.name]
+        cfw = img.cam_from_world()
+        d["R"][i] = cfw.rotation.matrix()
+        d["T"][i] = cfw.translation
+        d["registered"][i] = True
+        d["n_points3D"][i] = img.num_points3D
+    cam = next(iter(rec.cameras.values()))
+    d["K_colmap"] = np.asarray(cam.calibration_matrix(), dtype=np.float64)
+    d["camera_params"] = np.asarray(cam.params, dtype=np.float64)
+    info["camera_model"] = str(cam.model_name)
+    info["mean_reproj"] = float(rec.compute_mean_reprojection_error())
+    d["link_shared"], d["link_inliers"] = _links(rec, db_path, index)
+    pids = sorted(rec.points3D)
+    if pids:
+        d["points3D"] = np.array([rec.points3D[p].xyz for p in pids], dtype=np.float64)
+        d["points3D_rgb"] = np.array([rec.points3D[p].color for p in pids], dtype=np.uint8)
+    return d, info
 
 
 def _links(rec, db_path, index: dict) -> tuple[np.ndarray, np.ndarray]:

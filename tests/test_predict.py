@@ -194,3 +194,42 @@ def test_cli_errors_name_the_file(tiny, tmp_path, capsys):
     good = tmp_path / "good.yaml"
     good.write_text("model:\n" + "".join(f"  {k}: {json.dumps(v)}\n" for k, v in TINY.to_dict().items()))
     assert main([str(a) for a in (*ck, "--config", good, "--out", tmp_path / "o7", ok)]) == 0
+
+
+def test_a_box_shows_the_network_the_object_crop(tmp_path):
+    """predict_images(boxes=...) equals predicting on the object crop cut by vpdr.data.crops (as the
+    training views are), with the crop's K; a NaN box is the whole image; --box takes corner coordinates."""
+    from vpdr.data.crops import crop_frame, expand_box
+    from vpdr.models import VpDRNet
+
+    torch.manual_seed(0)
+    model = VpDRNet(TINY).eval()
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 255, (2, 120, 160, 3), dtype=np.uint8)
+    K = np.array([[150.0, 0, 79.5], [0, 150.0, 59.5], [0, 0, 1]])
+    boxes = np.array([[40.5, 30.5, 100.5, 80.5], [np.nan] * 4])
+    got = predict_images(model, images, K, boxes=boxes, crop_margin=1.2, completion=False)
+    box = expand_box(boxes[0], 1.2, 30 / 40)
+    c = crop_frame(images[0], K, box, (30, 40))
+    ref = predict_images(model, c["image"][None], c["K"], completion=False)[0]
+    whole = predict_images(model, images[1:], K, completion=False)[0]
+    for k in ("R", "T", "depth", "K_net"):
+        np.testing.assert_allclose(got[0][k], ref[k], atol=1e-6)
+        np.testing.assert_allclose(got[1][k], whole[k], atol=1e-6)
+    np.testing.assert_allclose(got[0]["crop_box"], box)
+    np.testing.assert_allclose(got[1]["crop_box"], [-0.5, -0.5, 159.5, 119.5])
+    with pytest.raises(ValueError, match="boxes"):
+        predict_images(model, images, K, boxes=boxes[:1])
+
+
+def test_cli_box_is_given_in_corner_coordinates(tiny, tmp_path):
+    from vpdr.data.crops import expand_box
+    from vpdr.io.sequence import read_rgb
+
+    ok = tiny["root"] / "view0.png"
+    h, w = read_rgb(ok).shape[:2]
+    assert main(["predict", "--checkpoint", str(tiny["s2"]), "--box", "0", "0", str(w), str(h), "--out",
+                 str(tmp_path), "-q", str(ok)]) == 0
+    vp = json.loads((tmp_path / "view0_viewpoint.json").read_text())
+    # the whole image as a box: its pixel edges -0.5 .. W - 0.5, enlarged by the checkpoint's margin
+    np.testing.assert_allclose(vp["crop_box"], expand_box(np.array([-0.5, -0.5, w - 0.5, h - 0.5]), 1.1, 30 / 40))

@@ -113,8 +113,16 @@ def predict_main(args) -> int:
     K_default = np.asarray(ck["K_train"], np.float64) if "K_train" in ck else None
     if K is None:
         log.info("no intrinsics given: assuming the training cameras' (K_train) at the network resolution")
+    views = ck.get("input", {"object_crop": False, "crop_margin": 1.1})
+    boxes = None
+    if args.box is not None:
+        # given with (0, 0) the image's top-left corner; vpdr's pixel centres are at integers
+        boxes = np.tile(np.asarray(args.box, np.float64) - 0.5, (len(images), 1))
+    elif views["object_crop"]:
+        log.warning("%s was trained on object crops: without --box the whole image is shown to it",
+                    args.checkpoint)
     preds = predict_images(model, images, K, K_default=K_default, tau=args.tau, seed=args.seed,
-                           completion=clouds)
+                           completion=clouds, boxes=boxes, crop_margin=float(views["crop_margin"]))
     meta = {"checkpoint": str(args.checkpoint), "stage": stage, "units": _units(ck), "tau": args.tau}
     for path, stem, pred in zip(args.images, stems, preds, strict=True):
         files = write_prediction(pred, args.out, stem, fuse=args.fuse, clouds=clouds,
@@ -152,6 +160,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tau", type=float, default=0.5,
                    help="completed cloud: support points with mass >= tau / M (default 0.5)")
     p.add_argument("--seed", type=int, default=0, help="seed of the test-time leave-out sampling")
+    p.add_argument("--box", type=float, nargs=4, default=None, metavar=("X0", "Y0", "X1", "Y1"),
+                   help="the object's box in the image(s), (0, 0) = the image's top-left corner, (W, H) its "
+                        "bottom-right: the network sees it enlarged and cut as its training views were "
+                        "(default: the whole image)")
     p.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
     p.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="input images (PNG, JPEG, ...)")
     p.set_defaults(func=predict_main)

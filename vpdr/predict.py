@@ -29,6 +29,7 @@ import numpy as np
 import open3d as o3d
 import torch
 
+from vpdr.data.crops import crop_frame, expand_box, whole_image_box
 from vpdr.data.pairs import frame_to_input
 from vpdr.geometry import intrinsics_matrix, scale_intrinsics, transform_points
 from vpdr.io.sequence import write_depth_png
@@ -67,7 +68,8 @@ def _check_images(images) -> list[np.ndarray]:
 
 @torch.no_grad()
 def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n_points: int | None = None,
-                   seed: int = 0, batch: int = 16, completion: bool = True) -> list[dict]:
+                   seed: int = 0, batch: int = 16, completion: bool = True, boxes=None,
+                   crop_margin: float = 1.1) -> list[dict]:
     """Run VpDR-Net on images.
 
     Args:
@@ -83,6 +85,12 @@ def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n
         batch: images per forward pass.
         completion: run Phi_pcl (False, or a network without it: no clouds in the output). Its
             clouds mean something only for a stage-2 checkpoint (``ck["stage"] == 2``).
+        boxes: optional per-image object boxes (N, 4) ``(x0, y0, x1, y1)`` at pixel edges (a row of
+            NaN, or None for all: the whole image). A boxed image is cut as the object-centred
+            training views are (:func:`vpdr.data.crops.crop_frame`): the box enlarged by
+            ``crop_margin`` (the checkpoint's ``ck["input"]["crop_margin"]``), widened to the
+            network's aspect, resized to its input, K following. Without ``K`` the crop is taken to
+            have ``K_default`` (the training crops' median K for a network trained on crops).
 
     Returns:
         one dict per image, NumPy float32 arrays unless noted:
@@ -92,6 +100,7 @@ def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n
           confident);
         - ``depth``, ``sigma_depth``: (h, w) at the network resolution, network units;
         - ``K_net`` (3, 3): intrinsics at the network resolution; ``image_size`` (H, W) of the input;
+          ``crop_box`` (4,) the region of the input shown to the network (pixel edges);
         - with Phi_pcl: ``cloud_global`` (k, 3) C_tau and ``cloud_camera`` (k, 3) the same points in
           the camera frame (``p_cam = R p_global + T``); ``partial_global``, ``partial_camera``
           (n, 3) P_hat; ``support_global`` (M, 3) and ``delta`` (M,) all support points and masses.
@@ -104,6 +113,10 @@ def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n
             K = np.broadcast_to(K, (N, 3, 3))
         if K.shape != (N, 3, 3):
             raise ValueError(f"predict_images: expected K (N={N}, 3, 3) or (3, 3), got {K.shape}")
+    if boxes is not None:
+        boxes = np.asarray(boxes, np.float64).reshape(-1, 4) if len(boxes) else np.zeros((0, 4))
+        if boxes.shape != (N, 4):
+            raise ValueError(f"predict_images: expected boxes (N={N}, 4), got {boxes.shape}")
     c = model.config
     h, w = c.height, c.width
     if K_default is None:
@@ -115,11 +128,19 @@ def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n
     g = torch.Generator().manual_seed(seed)
     use_pcl = completion and model.pcl is not None
     outs: dict[str, list] = {}
-    K_net = []
+    K_net, crop_boxes = [], []
     for i0 in range(0, N, batch):  # inputs are resized batch by batch: memory does not grow with N
         x = []
         for i in range(i0, min(i0 + batch, N)):
             H, W = images[i].shape[:2]
+            if boxes is not None and np.isfinite(boxes[i]).all():
+                box = expand_box(boxes[i], crop_margin, h / w)
+                ci = crop_frame(images[i], K_default if K is None else K[i], box, (h, w))
+                xi = frame_to_input(ci["image"], K_default if K is None else ci["K"], h, w)  # already (h, w)
+                x.append(xi["image"])
+                K_net.append(xi["K"])
+                crop_boxes.append(box)
+                continue
             if abs((H / W) / (h / w) - 1) > 0.02:
                 log.warning("image %d: aspect %dx%d differs from the network's %dx%d; it is stretched",
                             i, W, H, w, h)
@@ -128,6 +149,7 @@ def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n
             xi = frame_to_input(images[i], Ki, h, w)
             x.append(xi["image"])
             K_net.append(xi["K"])
+            crop_boxes.append(whole_image_box((H, W)))
         out = model(torch.stack(x))
         if use_pcl:
             out.update(model.complete_pointcloud(out, torch.stack(K_net[i0:]), n_points=n_points or c.pcl_points_test,
@@ -140,7 +162,8 @@ def predict_images(model, images, K=None, *, K_default=None, tau: float = 0.5, n
     results = []
     for i in range(N):
         r = {"R": o["R"][i].numpy(), "T": o["T"][i].numpy(), "sigma_R": float(o["sigma_R"][i]),
-             "sigma_T": float(o["sigma_T"][i]), "K_net": K_net[i].numpy(), "image_size": images[i].shape[:2]}
+             "sigma_T": float(o["sigma_T"][i]), "K_net": K_net[i].numpy(), "image_size": images[i].shape[:2],
+             "crop_box": crop_boxes[i]}
         if "depth" in o:
             r["depth"], r["sigma_depth"] = o["depth"][i].numpy(), o["sigma_depth"][i].numpy()
         if use_pcl:
@@ -177,8 +200,8 @@ def write_prediction(pred: dict, out_dir, stem: str, fuse: bool = False, clouds:
     Files (``out_dir/<stem>_*``):
 
     - ``_viewpoint.json``: ``R`` (3x3 nested lists), ``T``, ``sigma_R``, ``sigma_T`` (global frame,
-      network units) plus ``K_net``, ``network_size`` [h, w], ``image_size`` [H, W],
-      ``depth_png_scale`` and ``meta``;
+      network units) plus ``K_net``, ``network_size`` [h, w], ``image_size`` [H, W], ``crop_box``
+      (the part of the image shown to the network), ``depth_png_scale`` and ``meta``;
     - ``_depth.png`` and ``_depth_sigma.png``: uint16 PNGs of round(1000 x depth) and
       round(1000 x sigma_depth) at the network resolution (:data:`DEPTH_PNG_SCALE`; read back with
       :func:`vpdr.io.sequence.read_depth_png`); sigma is the depth's Laplace scale, so the
@@ -200,6 +223,8 @@ def write_prediction(pred: dict, out_dir, stem: str, fuse: bool = False, clouds:
           "K_net": np.asarray(pred["K_net"], float).tolist(),
           "image_size": [int(v) for v in pred["image_size"]], "depth_png_scale": DEPTH_PNG_SCALE,
           "meta": meta or {}}
+    if "crop_box" in pred:  # the part of the image the network saw (x0, y0, x1, y1, pixel edges)
+        vp["crop_box"] = np.asarray(pred["crop_box"], float).tolist()
     if "depth" in pred:
         vp["network_size"] = list(pred["depth"].shape)
     p = out_dir / f"{stem}_viewpoint.json"

@@ -1,11 +1,12 @@
 import json
 
+import cv2
 import numpy as np
 import pytest
 import torch
 
 from vpdr.data import DataConfig, PairBatches, list_usable_stores
-from vpdr.io import SequenceData, write_store
+from vpdr.io import SequenceData, open_store, write_store
 
 
 def make_store(path, rng, N=7, H=24, W=32, units="metres"):
@@ -52,3 +53,143 @@ def test_quality_gate_filters_stores(tmp_path, rng):
     assert list_usable_stores([a, b], [qa, qb]) == [a]
     with pytest.raises(ValueError, match="no usable stores"):
         PairBatches([], DataConfig(), seed=0, n_steps=1)
+
+
+# --- object-centred views and background replacement (DataConfig.object_crop, background_*) -------
+
+CROP = dict(height=48, width=64, batch_size=6, object_crop=True)
+
+
+def _object_data(object_stores):
+    return ([object_stores[c]["store"] for c in ("car", "chair")],
+            [object_stores[c]["fused_cloud"] for c in ("car", "chair")])
+
+
+def test_object_crop_off_is_unchanged_by_clouds(object_stores):
+    stores, clouds = _object_data(object_stores)
+    a = PairBatches(stores, DataConfig(height=12, width=16, batch_size=4), seed=1, n_steps=3)[2]
+    b = PairBatches(stores, DataConfig(height=12, width=16, batch_size=4), seed=1, n_steps=3, clouds=clouds)[2]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_object_crop_batches_are_reproducible_and_centred_on_the_object(object_stores):
+    stores, clouds = _object_data(object_stores)
+    cfg = DataConfig(**CROP)
+    ds = PairBatches(stores, cfg, seed=4, n_steps=10, clouds=clouds)
+    b = ds[3]
+    assert b["image"].shape == (6, 2, 3, 48, 64) and b["depth"].shape == (6, 2, 48, 64)
+    b2 = PairBatches(stores, cfg, seed=4, n_steps=10, clouds=clouds)[3]  # a fresh copy (no cache)
+    cold = PairBatches(stores, DataConfig(**CROP, cache_mb=0), seed=4, n_steps=10, clouds=clouds)[3]
+    for k in b:
+        assert torch.equal(b[k], b2[k]) and torch.equal(b[k], cold[k]), k
+    assert not torch.equal(ds[4]["image"], b["image"])
+    # the true object, projected with the batch's K and pose, fills the crop as the test crops do:
+    # its box is 1 / margin of the crop (up to the jitter and the fused cloud's own error)
+    for i in range(6):
+        for j in range(2):
+            st = open_store(stores[int(b["seq"][i])])
+            m = st["masks"][int(b["frame"][i, j])]
+            K0 = st["K"][int(b["frame"][i, j])]
+            vs, us = np.nonzero(m)
+            X = np.stack([us, vs, np.ones_like(us)], 1) @ np.linalg.inv(K0).T  # rays of the mask pixels
+            uv = X @ b["K"][i, j].double().numpy().T
+            uv = uv[:, :2] / uv[:, 2:]
+            w = (np.percentile(uv[:, 0], 99.5) - np.percentile(uv[:, 0], 0.5)) / 64
+            h = (np.percentile(uv[:, 1], 99.5) - np.percentile(uv[:, 1], 0.5)) / 48
+            assert 0.75 < max(w, h) < 1.15, (i, j, w, h)  # measured 0.84-1.08 (1 / 1.1 nominal, jitter 10%)
+            centre = np.median(uv, 0) / [64, 48]
+            assert np.all(np.abs(centre - 0.5) < 0.15), centre  # measured within 0.1
+
+
+def test_object_crop_depth_follows_the_crop(object_stores):
+    """Object pixels of the crop (the true mask, cut by the same crop) back-project, with their depth,
+    the crop's K and the frame's unchanged pose, onto the object's true surface."""
+    from vpdr.data.crops import ObjectCloud, crop_frame, training_crop_box
+    from vpdr.geometry import depth_to_points, invert_pose, transform_points
+    from vpdr.reconstruct.fuse import read_ply
+
+    stores, clouds = _object_data(object_stores)
+    cfg = DataConfig(**CROP)
+    ds = PairBatches(stores, cfg, seed=0, n_steps=1, clouds=clouds)
+    obj = ObjectCloud.from_points(read_ply(object_stores["car"]["gt_cloud"]))
+    st = open_store(stores[0])
+    for f in (1, 4, 8):
+        x = ds.frame_input(0, f, np.random.default_rng(f))
+        box = training_crop_box(ds.object_boxes(0)[f], cfg.crop_margin, 0.75, np.random.default_rng(f),
+                                cfg.crop_scale_jitter, cfg.crop_centre_jitter)
+        true = crop_frame(st["images"][f], st["K"][f], box, (48, 64), mask=st["masks"][f])["mask"]
+        on = true & (x["conf"].numpy() > 0)
+        assert on.mean() > 0.3
+        X = depth_to_points(x["depth"].double(), x["K"].double())[torch.from_numpy(on)]
+        d, _ = obj.tree.query(transform_points(*invert_pose(x["R"].double(), x["T"].double()), X).numpy())
+        # 4000 surface samples: their spacing, not the crop, sets these distances
+        assert np.median(d) < 0.02 * obj.size and np.percentile(d, 95) < 0.04 * obj.size
+
+
+def test_background_replacement_keeps_the_object_bitwise(object_stores):
+    stores, clouds = _object_data(object_stores)
+    plain = PairBatches(stores, DataConfig(**CROP, background_flat=1e-9), seed=0, n_steps=1, clouds=clouds)
+    for kind, kw in (("flat", dict(background_flat=1.0)), ("texture", dict(background_texture=1.0)),
+                     ("other", dict(background_other=1.0))):
+        ds = PairBatches(stores, DataConfig(**CROP, **kw), seed=0, n_steps=1, clouds=clouds)
+        for i, f in ((0, 2), (1, 7)):
+            a = plain.frame_arrays(i, f, np.random.default_rng([9, i, f]))
+            b = ds.frame_arrays(i, f, np.random.default_rng([9, i, f]))
+            assert a["background"] is None and b["background"] is not None  # same crop draws, then bg
+            m = b["mask"]
+            np.testing.assert_array_equal(b["image"][m], a["image"][m])  # object pixels untouched
+            np.testing.assert_array_equal(b["image"][~m], b["background"][~m])
+            assert (b["conf"][~m] == 0).all() and np.array_equal(b["conf"][m], a["conf"][m])
+            np.testing.assert_array_equal(b["depth"], a["depth"])  # kept for the warp (conf 0 = no label)
+            if kind == "flat":
+                assert len(np.unique(b["image"][~m], axis=0)) == 1
+            if kind == "other":  # a whole frame of the other sequence
+                st = open_store(stores[1 - i])
+                frames = [cv2.resize(im, (64, 48), interpolation=cv2.INTER_AREA) for im in st["images"][...]]
+                assert any(np.array_equal(b["background"], fr) for fr in frames)
+    # and the batches: the object mask is applied to the whole pair dimension
+    ds = PairBatches(stores, DataConfig(**CROP, background_flat=1.0), seed=0, n_steps=1, clouds=clouds)
+    assert (ds[0]["conf"] == 0).float().mean() > 0.2
+
+
+def test_object_mask_of_the_loader_matches_the_true_mask(object_stores):
+    """The mask the loader composites with, against the true mask cut by the same crop."""
+    from vpdr.data.crops import crop_frame, training_crop_box
+
+    stores, clouds = _object_data(object_stores)
+    cfg = DataConfig(**CROP, background_texture=1.0)
+    ds = PairBatches(stores, cfg, seed=0, n_steps=1, clouds=clouds)
+    iou = []
+    for i in range(2):
+        st = open_store(stores[i])
+        for f in range(0, 10, 3):
+            x = ds.frame_arrays(i, f, np.random.default_rng(f))
+            box = training_crop_box(ds.object_boxes(i)[f], cfg.crop_margin, 0.75, np.random.default_rng(f),
+                                    cfg.crop_scale_jitter, cfg.crop_centre_jitter)
+            true = crop_frame(st["images"][f], st["K"][f], box, (48, 64), mask=st["masks"][f])["mask"]
+            iou.append((x["mask"] & true).sum() / (x["mask"] | true).sum())
+    assert np.median(iou) > 0.8, iou  # measured 0.87 (0.83-0.93) with the fused clouds
+
+
+def test_object_crop_needs_clouds_and_valid_settings(object_stores):
+    stores, clouds = _object_data(object_stores)
+    with pytest.raises(ValueError, match="fused clouds"):
+        PairBatches(stores, DataConfig(**CROP), seed=0, n_steps=1)
+    with pytest.raises(ValueError, match="one per store"):
+        PairBatches(stores, DataConfig(**CROP), seed=0, n_steps=1, clouds=clouds[:1])
+    with pytest.raises(ValueError, match="background_"):
+        PairBatches(stores, DataConfig(background_flat=0.6, background_texture=0.6), seed=0, n_steps=1,
+                    clouds=clouds)
+    with pytest.raises(ValueError, match="crop_margin"):
+        PairBatches(stores, DataConfig(**CROP, crop_margin=0.9), seed=0, n_steps=1, clouds=clouds)
+
+
+def test_object_crop_cache_stays_bounded(object_stores):
+    stores, clouds = _object_data(object_stores)
+    cfg = DataConfig(**{**CROP, "cache_mb": 1.0}, background_other=0.5)
+    ds = PairBatches(stores, cfg, seed=0, n_steps=20, clouds=clouds)
+    for step in range(8):
+        ds[step]
+        assert 0 < ds._cache_bytes <= 2**20
+        assert ds._cache_bytes == sum(sum(v.nbytes for v in e.values()) for e in ds._cache.values())
+    assert any(k[0] == "background" for k in ds._cache)  # other sequences' frames share the cache

@@ -8,7 +8,7 @@ import pytest
 from vpdr.geometry import relative_pose
 from vpdr.io import read_store
 from vpdr.io import sequence as seqio
-from vpdr.synth import write_oracle_store
+from vpdr.synth import canonical_to_store, write_oracle_store
 
 
 @pytest.mark.parametrize("cat, modality", [("car", "rgb"), ("chair", "rgbd")])
@@ -35,6 +35,10 @@ def test_undoing_the_gauge_recovers_gt(tmp_path, sequences, cat, modality):
     np.testing.assert_allclose(R, cams["R"], atol=1e-9)
     np.testing.assert_allclose(T, cams["T"], atol=1e-9)
     np.testing.assert_allclose(d.D / lam, fr["depth"], rtol=1e-6)
+    # canonical points in the store's frame: the store's cameras see them at lambda x the GT depth
+    x = np.random.default_rng(0).normal(0.0, 0.5, (20, 3))
+    y = canonical_to_store(x, g)
+    np.testing.assert_allclose(y @ d.R[1].T + d.T[1], lam * (x @ cams["R"][1].T + cams["T"][1]), atol=1e-9)
     np.testing.assert_array_equal(d.D_conf, (fr["depth"] > 0).astype(np.float32))
     np.testing.assert_array_equal(d.masks, fr["mask"])
     np.testing.assert_array_equal(d.images[1], seqio.read_rgb(seq / seqio.RGB_DIR / seqio.frame_name(1)))

@@ -19,7 +19,7 @@ from vpdr.augment import AugmentConfig
 from vpdr.io import open_store
 from vpdr.io import sequence as seqio
 from vpdr.models import ModelConfig
-from vpdr.synth import SynthConfig, generate_sequence, write_oracle_store
+from vpdr.synth import SynthConfig, canonical_to_store, generate_sequence, write_oracle_store
 from vpdr.train import TrainConfig, train_stage1, train_stage2
 
 # The network and schedule of the shared run: the toy recommendation (config.yaml model:/train:,
@@ -44,7 +44,7 @@ def make_toy_store(root: Path, category: str = "car", index: int = 0, frames: in
                                sequence=name, modality="rgb" if category == "car" else "rgbd", seed=seed)
     g = open_store(store).attrs["quality"]["oracle_gauge"]
     x = np.asarray(o3d.io.read_point_cloud(str(gt / seqio.POINTS)).points)
-    y = g["lambda"] * (x - np.asarray(g["t_h"])) @ np.asarray(g["R_h"])  # lambda R_h^T (x - t_h), row form
+    y = canonical_to_store(x, g)
     cloud = root / "clouds" / category / f"{name}.ply"
     cloud.parent.mkdir(parents=True, exist_ok=True)
     o3d.io.write_point_cloud(str(cloud), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(y)))

@@ -19,7 +19,7 @@ def load(name):
     return yaml.safe_load((REPO / name).read_text())
 
 
-@pytest.mark.parametrize("name", ["config.yaml", "config/bench.yaml", "config/paper.yaml"])
+@pytest.mark.parametrize("name", ["config.yaml", "config/bench.yaml", "config/paper.yaml", "config/learn.yaml"])
 def test_presets_validate(name):
     if not (REPO / name).exists():
         pytest.fail(f"{name} missing")
@@ -67,3 +67,16 @@ def test_every_stage_option_has_type_default_and_description():
         assert set(props) == fields, section
         for key, p in props.items():
             assert "default" in p and len(p["description"]) > 3, f"{section}.{key}"
+
+
+def test_the_workflows_view_keys_are_the_trainers():
+    """common.smk repeats vpdr.train.stage1.VIEW_FIELDS (planning the DAG must not import torch):
+    a view option added to one and not the other would train the baselines on other views."""
+    import ast
+    import re
+
+    from vpdr.train.stage1 import VIEW_FIELDS
+
+    text = (REPO / "workflow" / "rules" / "common.smk").read_text()
+    keys = ast.literal_eval(re.search(r"^VIEW_KEYS = (\(.*?\))", text, re.S | re.M).group(1))
+    assert tuple(keys) == tuple(VIEW_FIELDS)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 import types
@@ -20,6 +21,7 @@ from vpdr.losses import berhu_loss
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train.checkpoint import save_checkpoint
 from vpdr.train.loop import LossLog, colour_jitter, make_optimizer, make_scheduler, step_generator
+from vpdr.train.stage1 import input_views
 
 log = logging.getLogger(__name__)
 
@@ -68,12 +70,16 @@ class FrameBatches(torch.utils.data.Dataset):
     slowest jobs of the toy DAG (VPNet 0.55-0.85 s per step, mostly store reads).
     """
 
-    def __init__(self, stores, poses, height, width, batch_size, seed, n_steps, cache_mb: float = 256.0):
+    def __init__(self, stores, poses, height, width, batch_size, seed, n_steps, cache_mb: float = 256.0,
+                 views: DataConfig | None = None, clouds=None):
+        """``views``: the training views' options (object crops, background replacement; its size and
+        cache are these arguments'), with ``clouds`` the sequences' fused clouds when they need them."""
         self.stores = [str(s) for s in stores]
         self.poses = poses
         self.h, self.w, self.bs, self.seed, self.n = height, width, batch_size, seed, n_steps
-        self._frames = PairBatches(self.stores, DataConfig(height=height, width=width, cache_mb=cache_mb),
-                                   seed, n_steps)
+        cfg = DataConfig(height=height, width=width, cache_mb=cache_mb) if views is None else \
+            dataclasses.replace(views, height=height, width=width, cache_mb=cache_mb)
+        self._frames = PairBatches(self.stores, cfg, seed, n_steps, clouds=clouds if cfg.needs_clouds else None)
         self.lengths = self._frames.n_frames
 
     def __len__(self):
@@ -82,10 +88,11 @@ class FrameBatches(torch.utils.data.Dataset):
     def __getitem__(self, step):
         rng = np.random.default_rng([self.seed, int(step)])
         items = []
-        for _ in range(self.bs):
+        for b in range(self.bs):
             i = int(rng.integers(len(self.stores)))
             f = int(rng.integers(self.lengths[i]))
-            x = {k: v for k, v in self._frames.frame_input(i, f).items() if k not in ("R", "T")}
+            x = {k: v for k, v in self._frames.frame_input(i, f, self._frames.draw_rng(step, b, 0)).items()
+                 if k not in ("R", "T")}
             if self.poses is not None:
                 x["R"] = torch.from_numpy(self.poses[i][0][f]).float()
                 x["T"] = torch.from_numpy(self.poses[i][1][f]).float()
@@ -124,27 +131,34 @@ def _train(model, params, data, loss_fn, cfg: BaselineConfig, lr, seed, out_path
     return Path(out_path)
 
 
+def _views(views: DataConfig | None) -> dict:
+    return input_views(views or DataConfig())
+
+
 def train_vpnet(stores, poses, out_path, model_cfg: ModelConfig, cfg: BaselineConfig, seed: int = 0,
-                log_csv=None) -> Path:
-    """VPNet on absolute poses (aligned or ground truth), one (R, T) array pair per store."""
+                log_csv=None, views: DataConfig | None = None, clouds=None) -> Path:
+    """VPNet on absolute poses (aligned or ground truth), one (R, T) array pair per store.
+
+    ``views``, ``clouds``: the training views (as VpDR-Net's, :func:`vpdr.train.stage1.data_config`)
+    and the fused clouds they need (see :class:`FrameBatches`); None = whole frames.
+    """
     torch.manual_seed(seed)
     net = VPNet(model_cfg, n_bins=cfg.n_bins)
-    data = FrameBatches(stores, poses, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps)
+    data = FrameBatches(stores, poses, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps,
+                        views=views, clouds=clouds)
     return _train(net, net.parameters(), data,
                   lambda b: vpnet_loss(net(b["image"]), b["R"], b["T"], weight_T=cfg.w_T), cfg, cfg.lr, seed,
-                  out_path, log_csv, {"n_bins": cfg.n_bins, "stage": "vpnet"}, "VPNet")
+                  out_path, log_csv, {"n_bins": cfg.n_bins, "stage": "vpnet", "input": _views(views)}, "VPNet")
 
 
 def train_berhu(stores, out_path, model_cfg: ModelConfig, cfg: BaselineConfig, seed: int = 0,
-                log_csv=None) -> Path:
+                log_csv=None, views: DataConfig | None = None, clouds=None) -> Path:
     """BerHu-Net: Phi_depth alone (the VpDR-Net trunk and depth head) with the BerHu loss and dropout.
 
     Only metric (RGBD) stores make sense: without the viewpoint branch there is no estimate of the
     SfM scale, which is why the paper evaluates depth on LDOS only.
     """
     torch.manual_seed(seed)
-    import dataclasses
-
     net = VpDRNet(dataclasses.replace(model_cfg, depth_dropout=cfg.dropout, pcl_branch=False))
     params = [p for n, p in net.named_parameters() if not n.startswith("vp.")]
 
@@ -152,6 +166,7 @@ def train_berhu(stores, out_path, model_cfg: ModelConfig, cfg: BaselineConfig, s
         d = net(b["image"])["depth"]
         return {"loss_berhu": berhu_loss(d, b["depth"], b["conf"])["loss_D"]}
 
-    data = FrameBatches(stores, None, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps)
-    return _train(net, params, data, loss_fn, cfg, cfg.berhu_lr, seed, out_path, log_csv, {"stage": "berhu"},
-                  "BerHu-Net")
+    data = FrameBatches(stores, None, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps,
+                        views=views, clouds=clouds)
+    return _train(net, params, data, loss_fn, cfg, cfg.berhu_lr, seed, out_path, log_csv,
+                  {"stage": "berhu", "input": _views(views)}, "BerHu-Net")

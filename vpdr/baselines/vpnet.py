@@ -1,6 +1,6 @@
 """VPNet (Tulsiani & Malik-style viewpoint network, the paper's baseline).
 
-A ResNet trunk (the same one VpDR-Net uses, so the comparison is about supervision and heads)
+The trunk VpDR-Net uses (``ModelConfig.trunk``, so the comparison is about supervision and heads)
 whose head predicts the rotation as three Euler angles, each a softmax over 24 equal bins, plus
 a regressed translation T. Confidence = mean of the three max softmax values.
 
@@ -18,7 +18,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from scipy.spatial.transform import Rotation
 
-from vpdr.models.backbone import ResNetTrunk
+from vpdr.models.backbone import build_trunk
 from vpdr.models.config import ModelConfig
 
 EULER = "ZYX"
@@ -44,17 +44,22 @@ def bins_to_matrix(bins: np.ndarray, n_bins: int = 24) -> np.ndarray:
 
 
 class VPNet(nn.Module):
-    """``forward(image (B,3,H,W) in [0,1]) -> {logits (B,3,n_bins), T (B,3)}``."""
+    """``forward(image (B,3,H,W) in [0,1]) -> {logits (B,3,n_bins), T (B,3)}``.
 
-    def __init__(self, config: ModelConfig | None = None, n_bins: int = 24):
+    The head reads the trunk's stride-16 output (``res4``), average-pooled. ``load_pretrained=False``:
+    as in :class:`vpdr.models.VpDRNet` (skip the ImageNet weights when a checkpoint follows).
+    """
+
+    def __init__(self, config: ModelConfig | None = None, n_bins: int = 24, load_pretrained: bool = True):
         super().__init__()
         self.config = config = config or ModelConfig()
         self.n_bins = n_bins
-        self.trunk = ResNetTrunk(config)
+        self.trunk = build_trunk(config, load_pretrained)
         c = self.trunk.channels[-1]
         self.head = nn.Linear(c, 3 * n_bins + 3)
-        self.register_buffer("mean", torch.tensor(config.input_mean).view(1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(config.input_std).view(1, 3, 1, 1), persistent=False)
+        mean, std = config.input_normalization
+        self.register_buffer("mean", torch.tensor(mean).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(std).view(1, 3, 1, 1), persistent=False)
 
     def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
         x = (image - self.mean) / self.std if self.config.normalize_input else image

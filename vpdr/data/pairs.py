@@ -11,6 +11,15 @@ Loading cost (measured on the toy car store, 240x320 frames): every Zarr array r
 whatever its size, so a frame reads only the three arrays it needs (image, D, D_conf; the cameras
 of a store are read once, together) and resizing costs 0.2 ms: ~4 ms per uncached frame instead of
 the ~8.5 ms of ``Store.frame`` (8 arrays), ~0.1 ms per cached one.
+
+Object crops and background replacement (``DataConfig.object_crop``, ``background_*``; measured
+with benchmarks/bench_crops.py, 240x320 oracle stores, batches of 8 pairs at 96x128): whole frames
+58 ms per batch uncached, 2.6 ms cached (132 kB per cached frame); object crops 61 / 12 ms (the
+crop is cut per draw from the cached part of the frame that its jittered crops reach, 698 kB per
+frame: the toy objects span most of the frame); with background replacement 200 / 24 ms (the object
+mask is computed once per cached frame, ~12 ms; 581 kB per entry on average, the 36 kB
+backgrounds of other sequences' frames included). The cache stays within
+``cache_mb`` in every mode.
 """
 
 from __future__ import annotations
@@ -25,7 +34,19 @@ import cv2
 import numpy as np
 import torch
 
-from vpdr.geometry import scale_intrinsics
+from vpdr.data.crops import (
+    ObjectCloud,
+    cloud_boxes,
+    composite,
+    crop_frame,
+    crop_reach,
+    expand_box,
+    object_mask,
+    random_texture,
+    training_crop_box,
+    whole_image_box,
+)
+from vpdr.geometry import crop_intrinsics, scale_intrinsics
 from vpdr.io import open_store
 from vpdr.io.store import is_url
 
@@ -45,6 +66,40 @@ class DataConfig:
     num_workers: int = 0  # DataLoader worker processes
     cache_mb: float = 256.0  # resized frames kept in memory per dataset copy (each DataLoader worker
     #   has its own), least recently used dropped first; 0 = read every frame from its store
+    object_crop: bool = False  # cut each frame to its object (the sequence's fused cloud projected with
+    #   the frame's own camera, vpdr.data.crops.cloud_boxes) instead of resizing the whole frame; needs
+    #   the clouds. Off until the learning bench has measured it
+    crop_margin: float = 1.1  # the object box is enlarged by this factor before the aspect is fixed
+    #   (the single-image test crops' synth.test_crop_margin)
+    crop_scale_jitter: float = 0.1  # crop side times a log-uniform factor in [1 / (1 + j), 1 + j]
+    crop_centre_jitter: float = 0.05  # crop centre moved by up to this times the crop's width / height
+    background_other: float = 0.0  # probability that a frame's background is replaced by another
+    #   sequence's frame (scene-independent training; needs the clouds for the object mask)
+    background_texture: float = 0.0  # probability of a random texture as the background
+    background_flat: float = 0.0  # probability of a flat random colour as the background
+    mask_threshold: float = 0.03  # object mask: depth within this fraction of the cloud's size from the
+    #   cloud (or inside its convex hull) is object, vpdr.data.crops.object_mask
+
+    @property
+    def background(self) -> bool:
+        """Whether any background replacement is on."""
+        return self.background_other + self.background_texture + self.background_flat > 0
+
+    @property
+    def needs_clouds(self) -> bool:
+        """Whether the loader needs the sequences' fused clouds (object crops, background replacement)."""
+        return self.object_crop or self.background
+
+    def validate(self) -> None:
+        """Raise ValueError naming a field out of its range."""
+        if self.crop_margin < 1.0:
+            raise ValueError(f"crop_margin: must be >= 1, got {self.crop_margin}")
+        for k in ("crop_scale_jitter", "crop_centre_jitter", "mask_threshold"):
+            if getattr(self, k) < 0:
+                raise ValueError(f"{k}: must be >= 0, got {getattr(self, k)}")
+        probs = {k: getattr(self, k) for k in ("background_other", "background_texture", "background_flat")}
+        if any(not 0 <= v <= 1 for v in probs.values()) or sum(probs.values()) > 1 + 1e-9:
+            raise ValueError(f"background_*: probabilities in [0, 1] summing to <= 1 expected, got {probs}")
 
 
 def list_usable_stores(stores, quality_files=None, storage_options: dict | None = None) -> list:
@@ -121,6 +176,12 @@ def frame_to_input(image: np.ndarray, K: np.ndarray, height: int, width: int, de
     return out
 
 
+def _mask_stride(scale: float) -> int:
+    """Object-mask stride for a frame shown at ``scale`` x its resolution (the mask's depth test
+    need not be finer than the network input; stride 2 halves its cost, measured)."""
+    return max(1, int(round(1.0 / scale)))
+
+
 class PairBatches(torch.utils.data.Dataset):
     """Map-style dataset: item ``step`` is the whole batch of pairs for that training step.
 
@@ -129,27 +190,56 @@ class PairBatches(torch.utils.data.Dataset):
     ``R (B,2,3,3)``, ``T (B,2,3)``, ``frame (B,2)`` store frame indices, plus ``seq (B,)`` sequence
     index and ``metric (B,)`` bool (metric-scale sequences: KinectFusion-style; SfM ones are up to
     scale).
+
+    With ``cfg.object_crop`` each frame is cut to its object (:mod:`vpdr.data.crops`: the fused
+    cloud's box in that frame, enlarged and jittered like the test crops) and K follows the crop;
+    with ``cfg.background_*`` the pixels off the reconstruction's object mask are replaced (another
+    sequence's frame, a random texture or a flat colour) and get conf 0. Their depth is kept: the
+    geometry-aware augmentation then warps the new background like a surface at the old scene's
+    depth instead of leaving holes, while conf 0 keeps it out of the depth loss. The random draws
+    of frame ``k`` (0 = t, 1 = t') of pair ``b`` come from ``default_rng([seed, step, b, k, 1])``,
+    so batches stay a pure function of (seed, step). The cache then holds, per frame, the part of
+    the full-resolution frame that its jittered crops can reach (:func:`vpdr.data.crops.crop_reach`)
+    and the object mask, and the crop is cut per draw.
     """
 
-    def __init__(self, stores, cfg: DataConfig, seed: int, n_steps: int):
+    def __init__(self, stores, cfg: DataConfig, seed: int, n_steps: int, clouds=None):
+        """
+        Args:
+            stores: Zarr stores (local paths or URLs), one per sequence.
+            cfg: loader options; seed: the batches' seed; n_steps: the dataset's length.
+            clouds: the sequences' fused clouds (PLY, store world frame), aligned with ``stores``;
+                needed with ``cfg.object_crop`` or background replacement, unused otherwise.
+        """
         if not stores:
             raise ValueError("no usable stores to train from (all excluded by the quality gate?)")
+        cfg.validate()
         self.stores = [str(s) for s in stores]
         self.cfg = cfg
         self.seed = seed
         self.n_steps = n_steps
+        if cfg.needs_clouds:
+            if clouds is None:
+                raise ValueError("DataConfig.object_crop / background_*: pass the sequences' fused clouds "
+                                 "(clouds=, one per store)")
+            if len(clouds) != len(self.stores):
+                raise ValueError(f"clouds: expected one per store ({len(self.stores)}), got {len(clouds)}")
+        self.clouds = None if clouds is None else [str(c) for c in clouds]
         self._open: OrderedDict = OrderedDict()  # store index -> (handle, cameras), bounded
+        self._objects: OrderedDict = OrderedDict()  # store index -> (boxes, ObjectCloud), bounded alike
         self._cache: OrderedDict = OrderedDict()
         self._cache_bytes = 0
         # Frame counts and scale flags are read once (tiny); frames are read per batch.
         self.n_frames = []
         self.metric = []
+        self.image_sizes = []
         for s in self.stores:
             st = open_store(s)
             if len(st) < 2:
                 raise ValueError(f"{s}: a store needs >= 2 frames for pairs, has {len(st)}")
             self.n_frames.append(len(st))
             self.metric.append(st.metric_scale)
+            self.image_sizes.append(tuple(st["images"].shape[1:3]))
 
     def __len__(self) -> int:
         return self.n_steps
@@ -170,30 +260,164 @@ class PairBatches(torch.utils.data.Dataset):
         """K (N, 3, 3), R (N, 3, 3), T (N, 3) of store ``i`` (read together, once while it stays open)."""
         return self._opened(i)[1]
 
-    def frame_input(self, i: int, f: int) -> dict:
-        """Frame ``f`` of store ``i`` as network input: image (3, h, w) float in [0, 1], depth, conf
-        (h, w), K (3, 3) for the resized image, R (3, 3), T (3,) (cached, see ``DataConfig.cache_mb``)."""
-        key = (i, f)
+    def object_boxes(self, i: int) -> np.ndarray:
+        """(N, 4) object box of every frame of store ``i`` (:func:`vpdr.data.crops.cloud_boxes`,
+        pixel edges at the store's resolution); frames that do not see the cloud get the whole image."""
+        return self._object(i)[0]
+
+    def _object(self, i: int):
+        if i not in self._objects:
+            from vpdr.reconstruct.fuse import read_ply  # the clouds' reader (open3d), only with clouds
+
+            points = read_ply(self.clouds[i])
+            cam = self.cameras(i)
+            boxes = cloud_boxes(points, cam["K"], cam["R"], cam["T"], self.image_sizes[i])
+            lost = np.isnan(boxes).any(axis=1)
+            if lost.any():
+                log.warning("%s: %d of %d frames do not see the fused cloud; they are used whole",
+                            self.stores[i], int(lost.sum()), len(boxes))
+                boxes[lost] = whole_image_box(self.image_sizes[i])
+            obj = ObjectCloud.from_points(points) if self.cfg.background else None
+            self._objects[i] = (boxes, obj)
+            if len(self._objects) > OPEN_STORES:
+                self._objects.popitem(last=False)
+        self._objects.move_to_end(i)
+        return self._objects[i]
+
+    def _cached(self, key, make):
+        """The cache entry ``key`` (a dict of arrays), made by ``make()`` on a miss; LRU within cache_mb."""
         hit = self._cache.get(key)
-        if hit is None:
-            (_, cam, arr), cfg = self._opened(i), self.cfg
-            r = _resize_frame(arr["images"][f], cam["K"][f], cfg.height, cfg.width, arr["D"][f],
-                              arr["D_conf"][f])
-            hit = {"image_u8": r["image"], "K": torch.from_numpy(r["K"]).float(),
-                   "depth": torch.from_numpy(r["depth"]), "conf": torch.from_numpy(r["conf"]),
-                   "R": torch.from_numpy(cam["R"][f]).float(), "T": torch.from_numpy(cam["T"][f]).float()}
-            nbytes = sum(v.nbytes for v in hit.values())
-            if nbytes <= self.cfg.cache_mb * 2**20:
-                self._cache[key] = hit
-                self._cache_bytes += nbytes
-                while self._cache_bytes > self.cfg.cache_mb * 2**20:
-                    _, old = self._cache.popitem(last=False)
-                    self._cache_bytes -= sum(v.nbytes for v in old.values())
-        else:
+        if hit is not None:
             self._cache.move_to_end(key)
+            return hit
+        hit = make()
+        nbytes = sum(v.nbytes for v in hit.values())
+        if nbytes <= self.cfg.cache_mb * 2**20:
+            self._cache[key] = hit
+            self._cache_bytes += nbytes
+            while self._cache_bytes > self.cfg.cache_mb * 2**20:
+                _, old = self._cache.popitem(last=False)
+                self._cache_bytes -= sum(v.nbytes for v in old.values())
+        return hit
+
+    def _resized(self, i: int, f: int) -> dict:
+        """Frame ``f`` of store ``i`` resized whole to the network input (+ its object mask with
+        background replacement)."""
+        (_, cam, arr), cfg = self._opened(i), self.cfg
+        image, D, C = arr["images"][f], arr["D"][f], arr["D_conf"][f]
+        r = _resize_frame(image, cam["K"][f], cfg.height, cfg.width, D, C)
+        hit = {"image_u8": r["image"], "K": torch.from_numpy(r["K"]).float(),
+               "depth": torch.from_numpy(r["depth"]), "conf": torch.from_numpy(r["conf"]),
+               "R": torch.from_numpy(cam["R"][f]).float(), "T": torch.from_numpy(cam["T"][f]).float()}
+        if cfg.background:
+            m = object_mask(D, C, cam["K"][f], cam["R"][f], cam["T"][f], self._object(i)[1], cfg.mask_threshold,
+                            stride=_mask_stride(cfg.width / D.shape[1]))
+            hit["mask"] = cv2.resize(m.astype(np.uint8), (cfg.width, cfg.height),
+                                     interpolation=cv2.INTER_NEAREST) > 0
+        return hit
+
+    def _reach(self, i: int, f: int) -> dict:
+        """The part of frame ``f`` of store ``i`` that its jittered crops read, at full resolution."""
+        (_, cam, arr), cfg = self._opened(i), self.cfg
+        box = self.object_boxes(i)[f]
+        x0, y0, x1, y1 = crop_reach(box, cfg.crop_margin, cfg.height / cfg.width, cfg.crop_scale_jitter,
+                                    cfg.crop_centre_jitter, cfg.width, self.image_sizes[i])
+        K = crop_intrinsics(cam["K"][f], x0, y0)
+        hit = {"image_u8": np.ascontiguousarray(arr["images"][f, y0:y1, x0:x1]),
+               "depth": np.ascontiguousarray(arr["D"][f, y0:y1, x0:x1]),
+               "conf": np.ascontiguousarray(arr["D_conf"][f, y0:y1, x0:x1]),
+               "K_src": K, "box": box - np.array([x0, y0, x0, y0], np.float64),
+               "R": torch.from_numpy(cam["R"][f]).float(), "T": torch.from_numpy(cam["T"][f]).float()}
+        if cfg.background:
+            c = expand_box(box, cfg.crop_margin, cfg.height / cfg.width)
+            hit["mask"] = object_mask(hit["depth"], hit["conf"], K, cam["R"][f], cam["T"][f], self._object(i)[1],
+                                      cfg.mask_threshold, stride=_mask_stride(cfg.width / (c[2] - c[0])))
+        return hit
+
+    def frame_input(self, i: int, f: int, rng: np.random.Generator | None = None) -> dict:
+        """Frame ``f`` of store ``i`` as network input: image (3, h, w) float in [0, 1], depth, conf
+        (h, w), K (3, 3) for the resized image, R (3, 3), T (3,) (cached, see ``DataConfig.cache_mb``).
+
+        With object crops or background replacement, ``rng`` draws the crop's jitter and the
+        background (None: the centred crop, no replacement); see :meth:`frame_arrays`.
+        """
+        if self.cfg.object_crop or self.cfg.background:
+            x = self.frame_arrays(i, f, rng)
+            return {"K": torch.from_numpy(x["K"]).float(), "depth": torch.from_numpy(x["depth"]),
+                    "conf": torch.from_numpy(x["conf"]), "R": x["R"], "T": x["T"],
+                    "image": _image_tensor(x["image"])}
+        hit = self._cached((i, f), lambda: self._resized(i, f))
         out = {k: v for k, v in hit.items() if k != "image_u8"}
         out["image"] = _image_tensor(hit["image_u8"])
         return out
+
+    def frame_arrays(self, i: int, f: int, rng: np.random.Generator | None = None) -> dict:
+        """Frame ``f`` of store ``i`` at the network input size, as arrays (object crop and
+        background replacement applied as configured).
+
+        Args:
+            rng: draws, in this order, the crop's scale and centre jitter (three uniforms, always
+                drawn with ``object_crop``) and the background (one uniform, then what the chosen
+                kind needs); None = the centred crop without jitter and no background replacement.
+
+        Returns:
+            dict: ``image`` (h, w, 3) uint8, ``K`` (3, 3) float64, ``depth``, ``conf`` (h, w) float32,
+            ``R`` (3, 3), ``T`` (3,) float32 tensors; with background replacement also ``mask``
+            (h, w) bool (the object) and ``background`` ((h, w, 3) uint8 put behind it, or None).
+        """
+        cfg = self.cfg
+        if cfg.object_crop:
+            src = self._cached((i, f), lambda: self._reach(i, f))
+            box = training_crop_box(src["box"], cfg.crop_margin, cfg.height / cfg.width, rng, cfg.crop_scale_jitter,
+                                    cfg.crop_centre_jitter)
+            c = crop_frame(src["image_u8"], src["K_src"], box, (cfg.height, cfg.width), src["depth"], src["conf"],
+                           src.get("mask"))
+            out = {k: c[k] for k in ("image", "K", "depth", "conf")}
+            mask = c.get("mask")
+        else:
+            src = self._cached((i, f), lambda: self._resized(i, f))
+            out = {"image": src["image_u8"], "K": src["K"].double().numpy(), "depth": src["depth"].numpy(),
+                   "conf": src["conf"].numpy()}
+            mask = src.get("mask")
+        out["R"], out["T"] = src["R"], src["T"]
+        if cfg.background:
+            bg = None if rng is None else self._background(i, rng)
+            if bg is not None:
+                out["image"] = composite(out["image"], mask, bg)
+                out["conf"] = np.where(mask, out["conf"], np.float32(0))
+            out["mask"], out["background"] = mask, bg
+        return out
+
+    def _background(self, i: int, rng: np.random.Generator) -> np.ndarray | None:
+        """The background drawn for a frame of store ``i`` ((h, w, 3) uint8), or None (kept)."""
+        cfg = self.cfg
+        h, w = cfg.height, cfg.width
+        u = rng.uniform()
+        if u < cfg.background_other:
+            n = len(self.stores)
+            j = int(rng.integers(n - 1)) if n > 1 else 0
+            j = j + 1 if n > 1 and j >= i else j  # another sequence when there is one
+            g = int(rng.integers(self.n_frames[j]))
+
+            def whole():
+                arr = self._opened(j)[2]
+                return {"image_u8": cv2.resize(arr["images"][g], (w, h), interpolation=cv2.INTER_AREA)}
+
+            return self._cached(("background", j, g), whole)["image_u8"]
+        u -= cfg.background_other
+        if u < cfg.background_texture:
+            return random_texture(rng, h, w)
+        u -= cfg.background_texture
+        if u < cfg.background_flat:
+            return np.broadcast_to(rng.integers(0, 256, 3).astype(np.uint8), (h, w, 3))
+        return None
+
+    def draw_rng(self, step: int, pair: int, frame: int) -> np.random.Generator | None:
+        """The generator of frame ``frame`` (0 = t, 1 = t') of pair ``pair`` of batch ``step`` (None
+        when nothing is drawn per frame: no object crop, no background replacement)."""
+        if not (self.cfg.object_crop or self.cfg.background):
+            return None
+        return np.random.default_rng([self.seed, int(step), int(pair), int(frame), 1])
 
     def draw_pairs(self, step: int) -> list[tuple[int, int, int]]:
         """The (store, t, t') triples of batch ``step`` (a pure function of seed and step)."""
@@ -216,8 +440,8 @@ class PairBatches(torch.utils.data.Dataset):
 
     def __getitem__(self, step: int) -> dict:
         items = []
-        for si, t, u in self.draw_pairs(step):
-            pair = [self.frame_input(si, f) for f in (t, u)]
+        for b, (si, t, u) in enumerate(self.draw_pairs(step)):
+            pair = [self.frame_input(si, f, self.draw_rng(step, b, k)) for k, f in enumerate((t, u))]
             items.append({k: torch.stack([p[k] for p in pair]) for k in pair[0]}
                          | {"seq": torch.tensor(si), "metric": torch.tensor(self.metric[si]),
                             "frame": torch.tensor([t, u])})

@@ -15,7 +15,7 @@ from vpdr.baselines.berhu import mc_dropout_depth
 from vpdr.baselines.retrieval import ExemplarIndex
 from vpdr.baselines.vpnet import VPNet
 from vpdr.evaluate.predictions import network_inputs, vpdr_outputs, vpnet_outputs
-from vpdr.evaluate.testsets import TestSet, load_heldout_sequences, load_single_image
+from vpdr.evaluate.testsets import TestSet, crop_to_objects, load_heldout_sequences, load_single_image
 from vpdr.geometry import camera_centre, transform_points
 from vpdr.io import open_store
 from vpdr.metrics import (
@@ -111,23 +111,31 @@ def _to_camera(P_global: np.ndarray, R: np.ndarray, T: np.ndarray) -> np.ndarray
     return transform_points(R, T, P_global[None])[0]
 
 
-def _load_vpdr(path) -> VpDRNet:
+def load_vpdr(path) -> VpDRNet:
+    """A VpDR-Net checkpoint (any stage or ablation) as a network in eval mode."""
     from vpdr.train import load_model
 
-    return load_model(path)[0]
+    return load_model(path)[0].eval()
 
 
-def _load_vpnet(path) -> VPNet:
+def load_vpnet(path) -> VPNet:
+    """A VPNet checkpoint (aligned or supervised) in eval mode."""
     from vpdr.train import load_checkpoint
 
     ck = load_checkpoint(path)
-    net = VPNet(ModelConfig.from_dict(ck["model_config"]), n_bins=int(ck.get("n_bins", 24)))
+    # the checkpoint holds every weight: no ImageNet trunk weights to read first
+    net = VPNet(ModelConfig.from_dict(ck["model_config"]), n_bins=int(ck.get("n_bins", 24)), load_pretrained=False)
     net.load_state_dict(ck["model"])
     return net.eval()
 
 
-def _exemplars(stores, clouds, per_store: int, rng):
-    """Training frames with their sequence's fused cloud in the frame's camera (sequence units)."""
+def _exemplars(stores, clouds, per_store: int, rng, views: dict | None = None, size=None):
+    """Training frames with their sequence's fused cloud in the frame's camera (sequence units).
+
+    With object-centred views (``views["object_crop"]``) the frames are cut as the training views
+    were (the cloud's box, ``views["crop_margin"]``, centred) to ``size`` (h, w).
+    """
+    from vpdr.data.crops import cloud_boxes, crop_frame, expand_box, whole_image_box
     from vpdr.reconstruct.fuse import read_ply
 
     images, cams = [], []
@@ -136,9 +144,33 @@ def _exemplars(stores, clouds, per_store: int, rng):
         cloud = read_ply(c)
         for f in np.sort(rng.choice(len(st), min(per_store, len(st)), replace=False)):
             fr = st.frame(int(f))
-            images.append(fr["image"])
+            image = fr["image"]
+            if views and views["object_crop"]:
+                box = cloud_boxes(cloud, fr["K"][None], fr["R"][None], fr["T"][None], image.shape[:2])[0]
+                box = whole_image_box(image.shape[:2]) if np.isnan(box).any() else box
+                image = crop_frame(image, fr["K"], expand_box(box, views["crop_margin"], size[0] / size[1]),
+                                   size)["image"]
+            images.append(image)
             cams.append(transform_points(fr["R"], fr["T"], _subsample(cloud, 5000, rng)[None])[0])
     return images, cams
+
+
+def checkpoint_views(checkpoints: dict) -> dict:
+    """The training views the checkpoints record (``ck["input"]``, :func:`vpdr.train.stage1.input_views`;
+    older checkpoints: whole frames). Test images must be cut the same way, so all must agree.
+
+    Returns:
+        ``{"object_crop": bool, "crop_margin": float}``.
+    """
+    from vpdr.train import load_checkpoint
+
+    views = {k: load_checkpoint(p).get("input", {"object_crop": False, "crop_margin": 1.0})
+             for k, p in checkpoints.items()}
+    cut = {k: (bool(v["object_crop"]), float(v["crop_margin"]) if v["object_crop"] else None)
+           for k, v in views.items()}
+    if len(set(cut.values())) > 1:
+        raise ValueError(f"the checkpoints were trained on different views ((object_crop, crop_margin)): {cut}")
+    return next(iter(views.values())) if views else {"object_crop": False, "crop_margin": 1.0}
 
 
 def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, checkpoints: dict,
@@ -164,9 +196,14 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
                                                seed))
     out = {"category": category, "modality": modality, "posest": [], "ablation": [], "completion": [],
            "depth": []}
-    vp_models = {k: _load_vpdr(v) for k, v in checkpoints.items()
+    vp_models = {k: load_vpdr(v) for k, v in checkpoints.items()
                  if k in ("vpdr", "noprob", "nodepth", "noaug", "chamfer")}
     untrained_cfg = (vp_models.get("vpdr") or next(iter(vp_models.values()))).config if vp_models else ModelConfig()
+    views = checkpoint_views(checkpoints)
+    size = (untrained_cfg.height, untrained_cfg.width)
+    if views["object_crop"]:  # held-out frames cut as the training views were (single images: already crops)
+        testsets = [crop_to_objects(ts, views["crop_margin"], *size) if ts.name == "heldout-sequences" else ts
+                    for ts in testsets]
     torch.manual_seed(seed)
     vp_models["untrained"] = VpDRNet(untrained_cfg).eval()
     for ts in testsets:
@@ -179,7 +216,7 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
             rows.append((k, pose_metrics(ts, p["R"], p["T"], confR, confC, metric, cfg)))
         for k in ("vpnet_aligned", "vpnet_supervised"):
             if k in checkpoints:
-                p = vpnet_outputs(_load_vpnet(checkpoints[k]), ts.images, ts.K)
+                p = vpnet_outputs(load_vpnet(checkpoints[k]), ts.images, ts.K)
                 rows.append((k, pose_metrics(ts, p["R"], p["T"], p["confidence"], p["confidence"], metric, cfg)))
         names = {"vpdr": ("unsupervised", "VpDR-Net"), "untrained": ("none", "VpDR-Net untrained"),
                  "vpnet_aligned": ("unsupervised", "VPNet + aligned"),
@@ -194,17 +231,18 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
                 out["ablation"].append({**base, "method": abl[k], **m})
         if ts.name == "heldout-sequences":
             out["completion"] += _completion_rows(category, ts, preds, metric, cfg, rng, train_stores,
-                                                  train_clouds)
+                                                  train_clouds, views, size)
             if metric and "vpdr" in preds:
                 out["depth"] += _depth_rows(category, ts, preds["vpdr"], checkpoints.get("berhu"), cfg, rng)
     return out
 
 
-def _completion_rows(category, ts: TestSet, preds, metric, cfg, rng, train_stores, train_clouds) -> list:
+def _completion_rows(category, ts: TestSet, preds, metric, cfg, rng, train_stores, train_clouds, views=None,
+                     size=None) -> list:
     gt_cam = [_to_camera(ts.clouds[ts.instance[i]], ts.R[i], ts.T[i]) for i in range(len(ts))]
     methods: dict[str, list] = {}
     if len(train_stores):
-        images, cams = _exemplars(train_stores, train_clouds, 20, rng)
+        images, cams = _exemplars(train_stores, train_clouds, 20, rng, views, size)
         if len(images) >= 2:
             idx = ExemplarIndex(images).query(list(ts.images))
             methods["Aubry et al. (retrieval)"] = [cams[j] for j in idx]
@@ -239,7 +277,7 @@ def _depth_rows(category, ts: TestSet, p, berhu_ckpt, cfg, rng) -> list:
     curves = {"VpDR-Net": (p["depth"], -p["sigma_depth"])}
     curves["VpDR-Net-Rand"] = (p["depth"], rng.uniform(size=gt.shape))
     if berhu_ckpt is not None:
-        model = _load_vpdr(berhu_ckpt)
+        model = load_vpdr(berhu_ckpt)
         x, _ = network_inputs(ts.images, ts.K, model.config.height, model.config.width)
         d, conf = mc_dropout_depth(model, x, passes=cfg.mc_passes)
         curves["BerHu-Net"] = (d.numpy(), conf.numpy())

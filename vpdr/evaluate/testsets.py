@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -107,3 +108,29 @@ def load_heldout_sequences(seq_dirs, gt_dirs, frames_per_sequence: int, seed: in
         instance=np.concatenate([np.full(p["n"], i) for i, p in enumerate(parts)]),
         clouds=[p["cloud"] for p in parts],
         group=np.concatenate([np.full(p["n"], p["group"]) for p in parts]), **cat)
+
+
+def crop_to_objects(ts: TestSet, margin: float, height: int, width: int) -> TestSet:
+    """The test set cut to its objects the way object-centred training views are
+    (:func:`vpdr.data.crops.crop_frame`): each image's mask box enlarged by ``margin``, widened to the
+    network's aspect ``height / width``, no jitter, resized to ``(height, width)``; K follows, poses
+    do not change. Masks and depth are cut by nearest neighbour (0 / False outside the image). As
+    in the single-image protocol the object's box is given (here: the mask's); an image without
+    object pixels is used whole.
+    """
+    from vpdr.data.crops import crop_frame, expand_box, mask_box, whole_image_box
+
+    out = {"images": [], "K": [], "masks": [], "depth": []}
+    for i in range(len(ts)):
+        m = ts.masks[i] if ts.masks is not None else np.ones(ts.images.shape[1:3], bool)
+        box = mask_box(m) if m.any() else whole_image_box(m.shape)
+        c = crop_frame(ts.images[i], ts.K[i], expand_box(box, margin if m.any() else 1.0, height / width),
+                       (height, width), depth=None if ts.depth is None else ts.depth[i], mask=m)
+        out["images"].append(c["image"])
+        out["K"].append(c["K"])
+        out["masks"].append(c["mask"])
+        if ts.depth is not None:
+            out["depth"].append(c["depth"])
+    return dataclasses.replace(ts, images=np.stack(out["images"]), K=np.stack(out["K"]),
+                               masks=np.stack(out["masks"]),
+                               depth=np.stack(out["depth"]) if ts.depth is not None else None)

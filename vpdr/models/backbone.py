@@ -1,5 +1,9 @@
 """The VpDR-Net trunk: a ResNet-50 variant (res2..res4) and the hypercolumn (HC) built on it.
 
+:func:`build_trunk` picks the trunk named by ``ModelConfig.trunk``: this ResNet variant or the
+ImageNet EfficientNet-Lite0 of :mod:`vpdr.models.efficientnet`. Both return the same three keys
+``res2``, ``res3``, ``res4`` = the stride-4, stride-8, stride-16 stage outputs, and ``.channels``.
+
 Supplementary A.2: "we first replace all 1x1 downsampling filters with full 2x2 convolutions", then
 res2d, res3d, res4d are bilinearly resized to a fixed size and summed. The paper used Caffe's
 ResNet-50, where the stride-2 sits in the first 1x1 conv of a stage's first block (branch2a) and in
@@ -21,6 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from vpdr.models.config import ModelConfig
+from vpdr.models.efficientnet import EfficientNetLite0Trunk
 
 
 def conv_bn(cin: int, cout: int, k: int, stride: int = 1, padding: int = 0) -> nn.Sequential:
@@ -96,8 +101,29 @@ class ResNetTrunk(nn.Module):
         return {"res2": r2, "res3": r3, "res4": r4}
 
 
+def build_trunk(config: ModelConfig, load_pretrained: bool = True) -> nn.Module:
+    """The trunk ``config.trunk`` names: :class:`ResNetTrunk` or :class:`EfficientNetLite0Trunk`.
+
+    Args:
+        load_pretrained: read the ImageNet weights when ``config.trunk_pretrained``; False skips the
+            read (and leaves the trunk at its random init) for a caller that loads a checkpoint next.
+
+    Returns:
+        a module with ``channels`` (3 ints) whose forward maps the normalized image (B, 3, H, W) to
+        ``{"res2", "res3", "res4"}``, the stride-4/8/16 stage outputs.
+    """
+    if config.trunk == "efficientnet_lite0":
+        return EfficientNetLite0Trunk(pretrained=load_pretrained and config.trunk_pretrained)
+    if config.trunk == "resnet_variant":
+        return ResNetTrunk(config)
+    raise ValueError(f"build_trunk: unknown trunk {config.trunk!r}")
+
+
 class Hypercolumn(nn.Module):
     """HC = sum over res2, res3, res4 of bilinear_resize(conv1x1(feature), size).
+
+    ``res2``/``res3``/``res4`` are the trunk's stride-4/8/16 stage outputs (ResNet's names; the
+    EfficientNet trunk returns its stages under the same keys).
 
     The 1x1 convs bring the three stages to a common channel count so they can be summed.
     ``align_corners=False`` keeps pixel centres aligned across resolutions, which is also what

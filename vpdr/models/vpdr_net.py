@@ -15,7 +15,7 @@ from torch import nn
 
 from vpdr.geometry import depth_to_points, invert_pose, transform_points
 from vpdr.geometry.camera import pixel_grid
-from vpdr.models.backbone import Hypercolumn, ResNetTrunk
+from vpdr.models.backbone import Hypercolumn, build_trunk
 from vpdr.models.config import ModelConfig
 from vpdr.models.heads import DepthHead, ViewpointHead
 from vpdr.models.pointnet import PointCloudHead, sample_at_pixels
@@ -28,8 +28,9 @@ class VpDRNet(nn.Module):
 
     ``forward(image, K=None, n_points=None, generator=None) -> dict``:
 
-    - ``image``: (B, 3, H, W) float RGB in [0, 1] (normalized inside when ``config.normalize_input``;
-      pass already-normalized images with ``normalize_input=False``), H, W = config.height, width.
+    - ``image``: (B, 3, H, W) float RGB in [0, 1] (normalized inside with the trunk's statistics,
+      ``config.input_normalization``, when ``config.normalize_input``; pass images already normalized
+      that way with ``normalize_input=False``), H, W = config.height, width.
     - returns ``R`` (B, 3, 3), ``T`` (B, 3) the predicted world-to-camera pose in the global frame
       (network units), ``sigma_R`` (B,), ``sigma_T`` (B,), ``rot_raw`` (B, 6|4), ``hc``
       (B, C_hc, h, w) the hypercolumn, and with the depth branch ``depth`` (B, H, W) z-depth in network
@@ -39,20 +40,24 @@ class VpDRNet(nn.Module):
 
     R_hat is predicted in the continuous 6D parametrization of Zhou et al. (2019) by default
     (``config.rotation``; the reasons are in :mod:`vpdr.models.heads`).
+
+    ``load_pretrained=False`` skips reading the trunk's ImageNet weights (``config.trunk_pretrained``)
+    when a checkpoint is loaded into the network right after (:func:`vpdr.train.load_model`).
     """
 
-    def __init__(self, config: ModelConfig | None = None):
+    def __init__(self, config: ModelConfig | None = None, load_pretrained: bool = True):
         super().__init__()
         self.config = config = config or ModelConfig()
-        self.trunk = ResNetTrunk(config)
+        self.trunk = build_trunk(config, load_pretrained)
         self.hypercolumn = Hypercolumn(self.trunk.channels, config.hc_channels, config.hc_hw)
         self.vp = ViewpointHead(config)
         self.depth = DepthHead(config) if config.depth_branch else None
         self.pcl = PointCloudHead(config) if (config.pcl_branch and config.depth_branch) else None
         if config.pcl_branch and not config.depth_branch:
             log.info("depth_branch=False: Phi_pcl is not built (it needs the predicted depth)")
-        self.register_buffer("mean", torch.tensor(config.input_mean).view(1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(config.input_std).view(1, 3, 1, 1), persistent=False)
+        mean, std = config.input_normalization
+        self.register_buffer("mean", torch.tensor(mean).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(std).view(1, 3, 1, 1), persistent=False)
 
     def forward(self, image: torch.Tensor, K: torch.Tensor | None = None, n_points: int | None = None,
                 generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:

@@ -52,6 +52,21 @@ def oracle_gauge(
     return {"R_h": R_h, "t_h": t_h, "lambda": lam}
 
 
+def canonical_to_store(points: np.ndarray, gauge: dict) -> np.ndarray:
+    """Canonical points (P, 3) in an oracle store's frame: ``y = lambda R_h^T (x - t_h)``.
+
+    Args:
+        points: (P, 3) canonical category frame (metres); gauge: ``quality["oracle_gauge"]``.
+
+    Returns:
+        (P, 3) store coordinates (SfM-like units for ``rgb``).
+    """
+    x = np.asarray(points, np.float64)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError(f"canonical_to_store: expected points (P, 3), got {x.shape}")
+    return gauge["lambda"] * (x - np.asarray(gauge["t_h"])) @ np.asarray(gauge["R_h"])  # row form
+
+
 def write_oracle_store(
     seq_dir,
     gt_dir,

@@ -31,7 +31,8 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from vpdr.geometry.camera import crop_intrinsics, intrinsics_matrix, project, scale_intrinsics
+from vpdr.data.crops import crop_and_resize, crop_box  # noqa: F401  (also re-exported: their old home)
+from vpdr.geometry.camera import intrinsics_matrix, project
 from vpdr.geometry.rotation import geodesic_angle, so3_exp
 from vpdr.geometry.transform import look_at, transform_points
 from vpdr.io import sequence as seqio
@@ -55,48 +56,6 @@ def standard_intrinsics(cfg: SynthConfig) -> np.ndarray:
     return intrinsics_matrix(
         cfg.test_focal, cfg.test_focal, (cfg.test_width - 1) / 2.0, (cfg.test_height - 1) / 2.0
     )
-
-
-def crop_box(mask: np.ndarray, margin: float, aspect: float) -> tuple[np.ndarray, np.ndarray]:
-    """Mask box and the crop box around it (x0, y0, x1, y1 at pixel edges, OpenCV centres).
-
-    The crop box has the mask box's centre, is ``margin`` times larger, and is widened in one
-    direction to height / width = ``aspect``.
-    """
-    vs, us = np.nonzero(mask)
-    bb = np.array([us.min() - 0.5, vs.min() - 0.5, us.max() + 0.5, vs.max() + 0.5])
-    c = (bb[:2] + bb[2:]) / 2
-    w, h = (bb[2:] - bb[:2]) * margin
-    if h / w < aspect:
-        h = aspect * w
-    else:
-        w = h / aspect
-    return bb, np.array([c[0] - w / 2, c[1] - h / 2, c[0] + w / 2, c[1] + h / 2])
-
-
-def crop_and_resize(
-    image: np.ndarray, box: np.ndarray, out_hw: tuple[int, int], K: np.ndarray, nearest: bool = False
-) -> tuple[np.ndarray, np.ndarray]:
-    """Crop ``box`` (pixel edges) and resize it to ``out_hw``; returns the crop and its K.
-
-    The map is the exact affine ``u' = s (u - x0) - 0.5`` (same for v), so the returned
-    ``K_crop = scale(crop(K))`` describes the crop exactly. Outside the image, edges repeat.
-    """
-    Ho, Wo = out_hw
-    s = Wo / (box[2] - box[0])
-    M = np.array([[s, 0.0, -s * box[0] - 0.5], [0.0, s, -s * box[1] - 0.5]])
-    src = image
-    if not nearest and s < 1.0:  # pre-filter against aliasing when shrinking
-        src = cv2.GaussianBlur(image, (0, 0), 0.5 * np.sqrt(1.0 / s**2 - 1.0))
-    out = cv2.warpAffine(
-        src,
-        M,
-        (Wo, Ho),
-        flags=cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_REPLICATE,
-    )
-    K_crop = scale_intrinsics(crop_intrinsics(K, box[0] + 0.5, box[1] + 0.5), s, s)
-    return out, K_crop
 
 
 def pose_for_intrinsics(

@@ -83,7 +83,7 @@ def load_model(path, expect: ModelConfig | None = None) -> tuple[VpDRNet, dict]:
         raise CheckpointError(f"{path}: checkpoint of another model config (differs in "
                               + ", ".join(f"{k}: {theirs.get(k)!r} vs expected {want[k]!r}" for k in diff)
                               + ")")
-    model = VpDRNet(cfg)
+    model = VpDRNet(cfg, load_pretrained=False)  # the checkpoint holds the trunk's weights: one read
     try:
         model.load_state_dict(ck["model"])
     except RuntimeError as e:  # weights that do not fit the network their config builds

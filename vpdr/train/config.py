@@ -58,6 +58,18 @@ class TrainConfig:
     augment_warmup: int = 200  # steps before augmentation (augment: section) starts: the network's
     #   depth must be usable before views are warped with it
     colour_jitter: float = 0.1  # brightness/contrast jitter amplitude (0 = off)
+    # --- training views (vpdr.data.DataConfig; the baselines train on the same views) ---
+    object_crop: bool = False  # cut every frame to its object: the box of the sequence's fused cloud
+    #   projected with the frame's camera, enlarged like the single-image test crops, jittered, resized
+    #   to the network input with K updated (needs the clouds; off until the learning bench measures it)
+    crop_margin: float = 1.1  # object box enlarged by this factor (synth.test_crop_margin of the test crops)
+    crop_scale_jitter: float = 0.1  # crop side times a log-uniform factor in [1 / (1 + j), 1 + j]
+    crop_centre_jitter: float = 0.05  # crop centre moved by up to this times the crop's width / height
+    background_other: float = 0.0  # probability of replacing a frame's background (off the object mask
+    #   of the reconstruction) by another sequence's frame
+    background_texture: float = 0.0  # probability of a random texture as the background
+    background_flat: float = 0.0  # probability of a flat random colour as the background
+    mask_threshold: float = 0.03  # object mask: depth within this fraction of the cloud's size from it
     # --- stage 2 ---
     gt_points: int = 2048  # GT cloud points per training sample in l_pcl
     optimizer_stage2: str | None = "adam"  # stage-2 optimizer (None = ``optimizer``)

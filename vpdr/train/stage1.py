@@ -47,10 +47,21 @@ def sequence_name(store) -> str:
     return f"{store.parent.name}/{store.stem}"
 
 
+VIEW_FIELDS = ("object_crop", "crop_margin", "crop_scale_jitter", "crop_centre_jitter", "background_other",
+               "background_texture", "background_flat", "mask_threshold")
+"""TrainConfig fields that are DataConfig's (how training frames become views), same names."""
+
+
 def data_config(model_cfg: ModelConfig, cfg: TrainConfig) -> DataConfig:
     """The pair loader's options for a network and a training config."""
     return DataConfig(model_cfg.height, model_cfg.width, cfg.batch_size, cfg.max_frame_gap, cfg.num_workers,
-                      cfg.cache_mb)
+                      cfg.cache_mb, **{k: getattr(cfg, k) for k in VIEW_FIELDS})
+
+
+def input_views(data_cfg: DataConfig) -> dict:
+    """What a checkpoint records of its training views (``ck["input"]``): the evaluation and
+    ``vpdr predict`` cut test images the same way (``object_crop``, ``crop_margin``)."""
+    return {"object_crop": bool(data_cfg.object_crop), "crop_margin": float(data_cfg.crop_margin)}
 
 
 def _split(x: torch.Tensor, B: int):
@@ -125,12 +136,18 @@ def stage1_step(model: VpDRNet, batch: dict, names: list[str], scale: ScaleTrack
     return loss, stats
 
 
-def training_intrinsics(stores, height: int, width: int) -> list[list[float]]:
+def training_intrinsics(stores, height: int, width: int, data: PairBatches | None = None) -> list[list[float]]:
     """Median intrinsics of the training frames at the network's input size, (3, 3) as lists.
 
     Saved in the checkpoint: :func:`vpdr.predict.predict_images` assumes them for an image given
-    without intrinsics (the network learned depth at the training cameras' field of view).
+    without intrinsics (the network learned depth at the training cameras' field of view). With
+    object crops (``data`` given, ``data.cfg.object_crop``) they are the median of the centred
+    crops' K of up to 16 frames per sequence (a crop's focal follows the object's size).
     """
+    if data is not None and data.cfg.object_crop:
+        Ks = [data.frame_arrays(i, int(f))["K"] for i, n in enumerate(data.n_frames)
+              for f in np.linspace(0, n - 1, min(n, 16)).round()]
+        return np.median(np.stack(Ks), axis=0).tolist()
     Ks = []
     for s in stores:
         st = open_store(s)
@@ -141,7 +158,7 @@ def training_intrinsics(stores, height: int, width: int) -> list[list[float]]:
 
 def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
                  aug_cfg: AugmentConfig | None = None, seed: int = 0, log_csv=None, ckpt_path=None,
-                 stop_after: int | None = None) -> Path:
+                 stop_after: int | None = None, clouds=None) -> Path:
     """Train Phi_vp (+ Phi_depth) and write the final checkpoint to ``out_path``.
 
     Args:
@@ -154,6 +171,8 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
             ``<out_path stem>.resume.pt``; removed once the final checkpoint is written).
         stop_after: stop (without the final checkpoint) after this many steps of this call -- for
             tests of resuming.
+        clouds: the sequences' fused clouds (PLY, aligned with ``stores``): needed with
+            ``cfg.object_crop`` or background replacement (``cfg.background_*``).
 
     Returns:
         ``out_path``.
@@ -164,14 +183,16 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
     names = [sequence_name(s) for s in stores]
     if len(set(names)) != len(names):
         raise ValueError(f"train_stage1: two stores share a <category>/<sequence> name: {names}")
+    views = data_config(model_cfg, cfg)
+    clouds = [Path(c) for c in clouds] if clouds is not None and views.needs_clouds else None
     resumable = Resumable(ckpt_path or out_path.with_suffix(".resume.pt"),
                           run_signature(stores=stores, model=model_cfg, train=cfg, augment=aug_cfg, seed=seed,
-                                        stage=1))
+                                        stage=1, **({"clouds": clouds} if clouds else {})))
     torch.manual_seed(seed)
     model = VpDRNet(model_cfg)
     params = [p for n, p in model.named_parameters() if not n.startswith("pcl.")]
     scale = ScaleTracker(cfg.scale_momentum)
-    data = PairBatches(stores, data_config(model_cfg, cfg), seed=seed, n_steps=cfg.steps)
+    data = PairBatches(stores, views, seed=seed, n_steps=cfg.steps, clouds=clouds)
 
     def step_fn(step, batch):
         return stage1_step(model, batch, [names[i] for i in batch["seq"].tolist()], scale, cfg, aug_cfg, seed,
@@ -184,15 +205,18 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
     if last < cfg.steps:
         return out_path  # stopped early on purpose (stop_after): no final checkpoint
     model.eval()
-    e_R = {n: float(np.median(relative_rotation_errors(model, s, cfg.monitor_frames)))
-           for n, s in zip(names, stores, strict=True)} if cfg.monitor_frames else {}
+    def views_of(i):  # the frames as trained on: centred object crops when cropping
+        return (lambda f: data.frame_input(i, f)["image"]) if views.object_crop else None
+
+    e_R = {n: float(np.median(relative_rotation_errors(model, s, cfg.monitor_frames, views_of(i))))
+           for i, (n, s) in enumerate(zip(names, stores, strict=True))} if cfg.monitor_frames else {}
     if e_R:
         log.info("stage 1: median e_R^rel on the training sequences %s",
                  {k: round(v, 1) for k, v in e_R.items()})
     save_checkpoint(out_path, model, model_cfg, last, {
         "stage": 1, "scale": scale.state_dict(), "sequences": names,
-        "metric": [bool(m) for m in data.metric], "K_train": training_intrinsics(stores, model_cfg.height,
-                                                                                  model_cfg.width),
+        "metric": [bool(m) for m in data.metric], "input": input_views(views),
+        "K_train": training_intrinsics(stores, model_cfg.height, model_cfg.width, data),
         "train_e_R_rel_deg": e_R, "seconds": time.perf_counter() - t0})
     resumable.remove()
     log.info("stage 1 done: %d steps in %.0f s", cfg.steps, time.perf_counter() - t0)

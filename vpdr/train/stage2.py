@@ -58,7 +58,7 @@ def file_digest(path) -> str:
 
 @torch.no_grad()
 def average_category_cloud(model, stores, clouds, scale: ScaleTracker, names, M: int, seed: int,
-                           frames_per_sequence: int = 4) -> torch.Tensor:
+                           frames_per_sequence: int = 4, data: PairBatches | None = None) -> torch.Tensor:
     """An average category cloud in the network's global frame, (M, 3) network units.
 
     Each sequence's GT cloud is moved to the global frame through a few of its frames' predicted
@@ -68,16 +68,19 @@ def average_category_cloud(model, stores, clouds, scale: ScaleTracker, names, M:
     Args:
         model: the stage-1 network (eval mode). stores, clouds: training stores and their GT clouds
             ((N_i, 3) arrays in sequence units). scale: the stage-1 scale tracker; names: its keys.
+        data: the training loader over ``stores``: frames are then shown as trained on (its object
+            crops, centred); None = whole frames resized.
     """
     rng = np.random.default_rng(seed)
     c = model.config
     parts = []
-    for store, cloud, name in zip(stores, clouds, names, strict=True):
+    for i, (store, cloud, name) in enumerate(zip(stores, clouds, names, strict=True)):
         s = open_store(store)
         P = s.poses()
         images = s["images"]
         for f in np.sort(rng.choice(len(s), min(frames_per_sequence, len(s)), replace=False)):
-            x = frame_to_input(images[int(f)], P["K"][f], c.height, c.width)
+            x = frame_to_input(images[int(f)], P["K"][f], c.height, c.width) if data is None or not \
+                data.cfg.object_crop else data.frame_input(i, int(f))
             out = model(x["image"][None])
             lam = scale.get([name], s.metric_scale)
             pts = torch.from_numpy(_sample(cloud, 2 * M // max(len(stores), 1) + 1, rng)).float()[None]
@@ -138,16 +141,21 @@ def train_stage2(stores, clouds, stage1_path, out_path, cfg: TrainConfig, seed: 
     if missing:
         raise ValueError(f"train_stage2: {stage1_path} has no scale for the SfM sequence(s) {missing} "
                          "(stage 2 must train on stage 1's sequences)")
+    views = ck1.get("input", {"object_crop": False})
+    if bool(views["object_crop"]) != bool(cfg.object_crop):
+        raise ValueError(f"train_stage2: train.object_crop is {cfg.object_crop} but {stage1_path} was trained "
+                         f"with object_crop {views['object_crop']} (stage 2 must see stage 1's views)")
     gt = [read_cloud(c) for c in clouds]
     resumable = Resumable(ckpt_path or out_path.with_suffix(".resume.pt"),
                           run_signature(stores=stores, clouds=clouds, stage1=file_digest(stage1_path),
                                         train=cfg, seed=seed, stage=2))
     torch.manual_seed(seed)
-    data = PairBatches(stores, data_config(model_cfg, cfg), seed=seed + 1, n_steps=cfg.steps_stage2)
+    data = PairBatches(stores, data_config(model_cfg, cfg), seed=seed + 1, n_steps=cfg.steps_stage2,
+                       clouds=clouds)
 
     def fresh():
         M = model_cfg.n_support
-        model.init_support_bias(average_category_cloud(model, stores, gt, scale, names, M, seed))
+        model.init_support_bias(average_category_cloud(model, stores, gt, scale, names, M, seed, data=data))
 
     def train_mode():
         model.eval()  # trunk, Phi_vp, Phi_depth frozen (batch-norm statistics too)

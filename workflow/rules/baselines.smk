@@ -32,6 +32,7 @@ rule train_vpnet:
     params:
         model=config["model"],
         baselines=config["baselines"],
+        views=training_views(),
         seed=config["seed"],
     log:
         "logs/train_vpnet/{category}/{supervision}.log",
@@ -57,6 +58,7 @@ rule train_berhu:
     params:
         model=config["model"],
         baselines=config["baselines"],
+        views=training_views(),
         seed=config["seed"],
     log:
         "logs/train_berhu/{category}.log",

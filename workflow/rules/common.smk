@@ -204,17 +204,42 @@ def store_path(category, sequence):
     return f"results/stores/{config['training_stores']}/{category}/{sequence}.zarr"
 
 
+# train: keys that say how training frames become network inputs (vpdr.train.stage1.VIEW_FIELDS,
+# repeated here so that building the DAG does not import torch); the baselines train on these views.
+VIEW_KEYS = ("object_crop", "crop_margin", "crop_scale_jitter", "crop_centre_jitter", "background_other",
+             "background_texture", "background_flat", "mask_threshold")
+
+
+def training_views():
+    """The train: section's view options (params of the baselines' rules: changing the schedule
+    does not retrain them)."""
+    return {k: config["train"][k] for k in VIEW_KEYS if k in config["train"]}
+
+
+def views_need_clouds():
+    """Object crops and background replacement locate the object with the fused clouds."""
+    t = config["train"]
+    return bool(t.get("object_crop", False)) or sum(
+        t.get(k, 0.0) for k in ("background_other", "background_texture", "background_flat")) > 0
+
+
 def training_inputs(wildcards):
-    """The training sequences' stores and, for reconstructions, their quality verdicts."""
+    """The training sequences' stores, for reconstructions their quality verdicts, and their fused
+    clouds when the training views need them."""
     c = wildcards.category
     inputs = {"stores": [store_path(c, s) for s in train_sequences(c)]}
     if config["training_stores"] == "recon":
         inputs["quality"] = [f"results/reconstruction/{c}/{s}.json" for s in train_sequences(c)]
+    if views_need_clouds():
+        inputs["clouds"] = train_clouds(c)
     return inputs
 
 
 def train_clouds(category):
-    return [f"results/clouds/{category}/{s}.ply" for s in train_sequences(category)]
+    """The training sequences' fused clouds, in the training stores' frames (oracle stores have their
+    own gauge: their clouds are fused from them)."""
+    root = "results/clouds" if config["training_stores"] == "recon" else "results/oracle_clouds"
+    return [f"{root}/{category}/{s}.ply" for s in train_sequences(category)]
 
 
 def stage2_inputs(wildcards):

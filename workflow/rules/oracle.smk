@@ -23,3 +23,26 @@ rule oracle_store:
         "Writing the oracle store of {wildcards.category}/{wildcards.sequence}"
     script:
         "../scripts/oracle_store.py"
+
+
+rule oracle_cloud:
+    # The oracle store's own fused cloud (the reconstruction's recipe on its depth, in its gauge):
+    # what training on oracle stores uses where it would use results/clouds/ (object crops, stage 2,
+    # alignment), whose clouds live in the reconstructions' frames.
+    input:
+        store="results/stores/oracle/{category}/{sequence}.zarr",
+    output:
+        "results/oracle_clouds/{category}/{sequence}.ply",
+    params:
+        fuse=config["fuse"],
+    log:
+        "logs/oracle_cloud/{category}/{sequence}.log",
+    benchmark:
+        "benchmarks/oracle_cloud/{category}/{sequence}.tsv"
+    threads: 1
+    conda:
+        "../envs/vpdr.yaml"
+    message:
+        "Fusing the oracle store's point cloud of {wildcards.category}/{wildcards.sequence}"
+    script:
+        "../scripts/fuse_cloud.py"

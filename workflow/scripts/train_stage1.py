@@ -12,7 +12,12 @@ from vpdr.train import TrainConfig, train_stage1
 sm = snakemake  # noqa: F821 (injected by Snakemake)
 setup_logging(sm.log[0])
 out = Path(sm.output[0])
-train_stage1(list_usable_stores(sm.input.stores, sm.input.get("quality")), out,
+stores = list_usable_stores(sm.input.stores, sm.input.get("quality"))
+clouds = None
+if sm.input.get("clouds"):  # object crops / background replacement: the usable stores' clouds
+    cloud_of = dict(zip(map(str, sm.input.stores), sm.input.clouds, strict=True))
+    clouds = [cloud_of[str(s)] for s in stores]
+train_stage1(stores, out,
              from_dict(ModelConfig, sm.params.model, "model"), from_dict(TrainConfig, sm.params.train, "train"),
              from_dict(AugmentConfig, sm.params.augment, "augment"), seed=sm.params.seed,
-             log_csv=out.with_name("stage1_losses.csv"))
+             log_csv=out.with_name("stage1_losses.csv"), clouds=clouds)

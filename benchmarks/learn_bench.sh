@@ -15,11 +15,13 @@ MODELS=(results/models/car/vpdr/stage1.pt results/models/car/vpnet_supervised/mo
 "${SMK[@]}" --directory "$RUNS/levers" "${DATA[@]}" "${MODELS[@]}"
 python_bench() { .venv/bin/python benchmarks/bench_generalization.py --categories car --out "$OUT" --append "$@"; }
 python_bench --workdir "$RUNS/levers" --setting levers
-# 2. the shipped defaults on the same data: the toy model on whole frames at 60x80
+# 2. the shipped defaults on the same data and schedule: the toy model on whole frames at 60x80
 mkdir -p "$RUNS/default/results"
 cp -r "$RUNS/levers/resources" "$RUNS/default/"
 cp -r "$RUNS/levers/results/stores" "$RUNS/levers/results/oracle_clouds" "$RUNS/default/results/"
-"${SMK[@]}" --directory "$RUNS/default" "${MODELS[@]}" \
-    --config "model={height: 60, width: 80, trunk: resnet_variant, base_width: 8, hc_channels: 32, vp_channels: [32, 64, 64], depth_channels: [16, 8], pcl_width: 64, n_support: 256, pcl_points_train: [200, 800], pcl_points_test: 800}" \
-             "train={steps: 1000, batch_size: 8, augment_warmup: 300, checkpoint_every: 250, plateau_window: 100, object_crop: false, background_other: 0.0, background_texture: 0.0, background_flat: 0.0}"
+cat > "$RUNS/default.yaml" <<'YAML'
+model: {height: 60, width: 80, trunk: resnet_variant, base_width: 8, hc_channels: 32, vp_channels: [32, 64, 64]}
+train: {object_crop: false, background_other: 0.0, background_texture: 0.0, background_flat: 0.0}
+YAML
+"${SMK[@]}" "$ROOT/$RUNS/default.yaml" --directory "$RUNS/default" "${MODELS[@]}"
 python_bench --workdir "$RUNS/default" --setting default

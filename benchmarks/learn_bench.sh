@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The learning bench (config/learn.yaml): one DAG run per lever setting on the same synthetic data,
 # then benchmarks/bench_generalization.py collects one row per category and method.
-#   benchmarks/learn_bench.sh [RUNS_DIR] [OUT_CSV]     (from the repository root; ~1 h on 2 cores)
+#   benchmarks/learn_bench.sh [RUNS_DIR] [OUT_CSV]     (from the repository root; ~1.5 h on 2 cores)
 set -euo pipefail
 ROOT=$(pwd)
 RUNS=${1:-runs/learn}
@@ -25,3 +25,10 @@ train: {object_crop: false, background_other: 0.0, background_texture: 0.0, back
 YAML
 "${SMK[@]}" "$ROOT/$RUNS/default.yaml" --directory "$RUNS/default" "${MODELS[@]}"
 python_bench --workdir "$RUNS/default" --setting default
+# 3. VpDR-Net with the levers, trained twice as long (same data)
+mkdir -p "$RUNS/levers_2000_steps/results"
+cp -r "$RUNS/levers/resources" "$RUNS/levers_2000_steps/"
+cp -r "$RUNS/levers/results/stores" "$RUNS/levers/results/oracle_clouds" "$RUNS/levers_2000_steps/results/"
+echo "train: {steps: 2000, augment_warmup: 600, checkpoint_every: 500}" > "$RUNS/levers_2000_steps.yaml"
+"${SMK[@]}" "$ROOT/$RUNS/levers_2000_steps.yaml" --directory "$RUNS/levers_2000_steps" results/models/car/vpdr/stage1.pt
+python_bench --workdir "$RUNS/levers_2000_steps" --setting levers_2000_steps

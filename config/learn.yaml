@@ -2,11 +2,9 @@
 # config.yaml. Cars on oracle stores (the generator's cameras in a random gauge per sequence, so
 # only relative poses carry information), the levers on: object-centred training views cut with
 # the fused cloud, background replacement, an ImageNet EfficientNet-Lite0 trunk at 96x128.
-#   snakemake -j2 --configfile config/learn.yaml --directory runs/learn \
-#       results/models/car/vpdr/stage1.pt results/models/car/vpnet_supervised/model.pt
-#   python benchmarks/bench_generalization.py --workdir runs/learn --setting levers --categories car
-# The shipped-defaults row: the same data with `--config model='{...}' train='{...}'` restoring the
-# toy model and whole frames (README "The learning bench").
+#   benchmarks/learn_bench.sh runs/learn    (every setting, then bench_generalization.py; README
+#                                            "The learning bench")
+# With --directory, name config.yaml too: --configfile config.yaml config/learn.yaml.
 categories:
   car:
     modality: rgb

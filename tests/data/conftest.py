@@ -6,14 +6,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-import open3d as o3d
 import pytest
 
 from vpdr.io import open_store
-from vpdr.io import sequence as seqio
 from vpdr.reconstruct.fuse import FuseConfig, fuse_pointcloud, write_ply
-from vpdr.synth import SynthConfig, canonical_to_store, generate_sequence, write_oracle_store
+from vpdr.synth import SynthConfig, render_oracle_sequence
 
 FRAMES, HEIGHT, WIDTH = 10, 120, 160
 
@@ -21,22 +18,14 @@ FRAMES, HEIGHT, WIDTH = 10, 120, 160
 def make_object_store(root: Path, category: str, index: int = 0, seed: int = 0) -> dict:
     """Render one sequence; returns store, gt_cloud, fused_cloud (PLY paths, store gauge)."""
     cfg = SynthConfig(height=HEIGHT, width=WIDTH, n_frames=(FRAMES, FRAMES), max_step_deg=0.0, gt_points=4000)
-    name = f"seq{index:03d}"
-    seq, gt = root / category / "sequences" / name, root / category / "ground_truth" / name
-    generate_sequence(category, index, seq, gt, cfg, seed=seed)
-    store = write_oracle_store(seq, gt, root / "stores" / category / f"{name}.zarr", category=category,
-                               sequence=name, modality="rgb" if category == "car" else "rgbd", seed=seed)
+    store, gt_cloud = render_oracle_sequence(root, category, index, cfg, seed=seed)
     st = open_store(store)
-    g = st.attrs["quality"]["oracle_gauge"]
-    x = np.asarray(o3d.io.read_point_cloud(str(gt / seqio.POINTS)).points)
-    y = canonical_to_store(x, g)
-    clouds = root / "clouds" / category
-    clouds.mkdir(parents=True, exist_ok=True)
-    write_ply(clouds / f"{name}.gt.ply", y)
+    name = f"seq{index:03d}"
+    clouds = gt_cloud.parent
     fused, _ = fuse_pointcloud(st["D"][...], st["D_conf"][...], st["K"][...], st["R"][...], st["T"][...],
                                FuseConfig(n_points=10000))
     write_ply(clouds / f"{name}.ply", fused)
-    return {"store": store, "gt_cloud": clouds / f"{name}.gt.ply", "fused_cloud": clouds / f"{name}.ply"}
+    return {"store": store, "gt_cloud": gt_cloud, "fused_cloud": clouds / f"{name}.ply"}
 
 
 @pytest.fixture(scope="session")

@@ -10,16 +10,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-import open3d as o3d
 import pytest
 import torch
 
 from vpdr.augment import AugmentConfig
-from vpdr.io import open_store
-from vpdr.io import sequence as seqio
 from vpdr.models import ModelConfig
-from vpdr.synth import SynthConfig, canonical_to_store, generate_sequence, write_oracle_store
+from vpdr.synth import SynthConfig, render_oracle_sequence
 from vpdr.train import TrainConfig, train_stage1, train_stage2
 
 # The network and schedule of the shared run: the toy recommendation (config.yaml model:/train:,
@@ -37,18 +33,7 @@ def make_toy_store(root: Path, category: str = "car", index: int = 0, frames: in
                    width: int = 80, seed: int = 0) -> tuple[Path, Path]:
     """Render one sequence and write its oracle store and GT cloud (store gauge). Returns (store, cloud)."""
     cfg = SynthConfig(height=height, width=width, n_frames=(frames, frames), max_step_deg=0.0, gt_points=4000)
-    name = f"seq{index:03d}"
-    seq, gt = root / category / "sequences" / name, root / category / "ground_truth" / name
-    generate_sequence(category, index, seq, gt, cfg, seed=seed)
-    store = write_oracle_store(seq, gt, root / "stores" / category / f"{name}.zarr", category=category,
-                               sequence=name, modality="rgb" if category == "car" else "rgbd", seed=seed)
-    g = open_store(store).attrs["quality"]["oracle_gauge"]
-    x = np.asarray(o3d.io.read_point_cloud(str(gt / seqio.POINTS)).points)
-    y = canonical_to_store(x, g)
-    cloud = root / "clouds" / category / f"{name}.ply"
-    cloud.parent.mkdir(parents=True, exist_ok=True)
-    o3d.io.write_point_cloud(str(cloud), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(y)))
-    return store, cloud
+    return render_oracle_sequence(root, category, index, cfg, seed=seed)
 
 
 @pytest.fixture(scope="session")

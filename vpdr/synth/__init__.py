@@ -12,7 +12,7 @@ Canonical category frame: x forward, y left, z up, origin at the base centre, me
 
 from vpdr.synth.config import SynthConfig
 from vpdr.synth.generate import CANONICAL_FRAME, generate_sequence, intrinsics_from_fov, make_instance_for
-from vpdr.synth.oracle import canonical_to_store, write_oracle_store
+from vpdr.synth.oracle import canonical_to_store, render_oracle_sequence, write_oracle_store
 from vpdr.synth.shapes import CATEGORIES
 from vpdr.synth.testset import generate_testset
 
@@ -25,5 +25,6 @@ __all__ = [
     "intrinsics_from_fov",
     "make_instance_for",
     "canonical_to_store",
+    "render_oracle_sequence",
     "write_oracle_store",
 ]

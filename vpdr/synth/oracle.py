@@ -141,3 +141,36 @@ def write_oracle_store(
     )
     log.info("%s/%s: oracle store (%s, lambda %.3f), %d frames", category, sequence, modality, lam, len(ids))
     return write_store(store_path, data)
+
+
+def render_oracle_sequence(root, category: str, index: int, cfg, seed: int = 0) -> tuple[Path, Path]:
+    """Render one synthetic sequence and write its oracle store and its GT cloud in the store's frame.
+
+    For tests and oracle experiments: ``root/<category>/{sequences,ground_truth}/seqNNN``,
+    ``root/stores/<category>/seqNNN.zarr`` and ``root/clouds/<category>/seqNNN.gt.ply`` (the
+    instance's surface samples moved by :func:`canonical_to_store`).
+
+    Args:
+        root: output folder; category: "car" | "chair" (RGB | RGBD gauge); index: sequence index;
+        cfg: a :class:`vpdr.synth.SynthConfig`; seed: generator and gauge seed.
+
+    Returns:
+        (store path, GT cloud path).
+    """
+    import open3d as o3d
+
+    from vpdr.io import open_store
+    from vpdr.synth.generate import generate_sequence
+
+    root = Path(root)
+    name = f"seq{index:03d}"
+    seq, gt = root / category / "sequences" / name, root / category / "ground_truth" / name
+    generate_sequence(category, index, seq, gt, cfg, seed=seed)
+    store = write_oracle_store(seq, gt, root / "stores" / category / f"{name}.zarr", category=category,
+                               sequence=name, modality="rgb" if category == "car" else "rgbd", seed=seed)
+    x = np.asarray(o3d.io.read_point_cloud(str(gt / seqio.POINTS)).points)
+    y = canonical_to_store(x, open_store(store).attrs["quality"]["oracle_gauge"])
+    cloud = root / "clouds" / category / f"{name}.gt.ply"
+    cloud.parent.mkdir(parents=True, exist_ok=True)
+    o3d.io.write_point_cloud(str(cloud), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(y)))
+    return store, cloud

@@ -24,7 +24,7 @@ from _bench import write_csv  # benchmarks/ is on sys.path when run as a script
 
 from vpdr.evaluate.diagnose import background_dependence
 from vpdr.evaluate.run import EvalConfig
-from vpdr.evaluate.testsets import crop_to_objects, load_heldout_sequences, load_single_image
+from vpdr.evaluate.testsets import as_training_views, load_heldout_sequences, load_single_image
 from vpdr.train import load_checkpoint, load_model
 
 
@@ -52,10 +52,8 @@ def main() -> None:
             if held:
                 testsets.append(load_heldout_sequences(held, [synth / "ground_truth" / p.name for p in held],
                                                        a.frames, a.seed))
-                views = ck.get("input", {"object_crop": False})
-                if views["object_crop"]:  # cut as the training views were, as the evaluation does
-                    testsets[-1] = crop_to_objects(testsets[-1], views["crop_margin"], model.config.height,
-                                                   model.config.width)
+                testsets[-1] = as_training_views(testsets[-1], ck.get("input", {}), model.config.height,
+                                                 model.config.width)
             for ts in testsets:
                 for r in background_dependence(model, ts, metric, cfg, seed=a.seed, K_train=ck.get("K_train")):
                     row = {"category": cat, "method": method, "test_set": ts.name, **r}

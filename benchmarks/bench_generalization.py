@@ -32,9 +32,9 @@ from _bench import write_csv  # benchmarks/ is on sys.path when run as a script
 
 from vpdr.evaluate.diagnose import edited_images
 from vpdr.evaluate.predictions import vpdr_outputs, vpnet_outputs
-from vpdr.evaluate.run import checkpoint_views, load_vpdr, load_vpnet
-from vpdr.evaluate.testsets import TestSet, crop_to_objects, load_heldout_sequences, load_single_image
-from vpdr.metrics.pose import absolute_pose_errors, fit_global_similarity, relative_pose_errors
+from vpdr.evaluate.run import absolute_errors, checkpoint_views, load_vpdr, load_vpnet
+from vpdr.evaluate.testsets import as_training_views, load_heldout_sequences, load_single_image
+from vpdr.metrics.pose import relative_pose_errors
 from vpdr.train import load_checkpoint
 
 METHODS = ("vpdr", "vpnet_aligned", "vpnet_supervised")
@@ -55,12 +55,6 @@ def predict(method: str, model, images: np.ndarray, K: np.ndarray) -> tuple[np.n
     """Predicted world-to-camera R (N, 3, 3), T (N, 3) (network units) for test images (N, H, W, 3)."""
     p = vpdr_outputs(model, images, K, with_clouds=False) if method == "vpdr" else vpnet_outputs(model, images, K)
     return p["R"].astype(np.float64), p["T"].astype(np.float64)
-
-
-def absolute_errors(ts: TestSet, R: np.ndarray, T: np.ndarray, metric: bool) -> np.ndarray:
-    """Per scored image e_R (deg) after T_G fitted on ``ts.fit`` (the posest table's protocol)."""
-    tg = fit_global_similarity(ts.R[ts.fit], ts.T[ts.fit], R[ts.fit], T[ts.fit], with_scale=not metric)
-    return absolute_pose_errors(ts.R[ts.test], ts.T[ts.test], R[ts.test], T[ts.test], tg)[0]
 
 
 def cross_sequence_pairs(group: np.ndarray, max_pairs: int, rng: np.random.Generator) -> np.ndarray:
@@ -102,17 +96,17 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
     for method, path in ckpts.items():
         model = load_vpdr(path) if method == "vpdr" else load_vpnet(path)
         c = model.config
-        ts_held = crop_to_objects(held, views["crop_margin"], c.height, c.width) if views["object_crop"] else held
+        ts_held = as_training_views(held, views, c.height, c.width)
         R, T = predict(method, model, single.images, single.K)
-        e_single = absolute_errors(single, R, T, metric)
+        e_single = absolute_errors(single, R, T, metric)[0]
         Rh, Th = predict(method, model, ts_held.images, ts_held.K)
-        e_held = absolute_errors(ts_held, Rh, Th, metric)
+        e_held = absolute_errors(ts_held, Rh, Th, metric)[0]
         t = ts_held.test
         pairs = cross_sequence_pairs(ts_held.group[t], 20_000, np.random.default_rng(seed))
         e_rel = relative_pose_errors(ts_held.R[t], ts_held.T[t], Rh[t], Th[t], pairs=pairs)[0]
         imgs, K = edited_images(single, "object box removed")
         Rr, Tr = predict(method, model, imgs, K)
-        e_removed = absolute_errors(dataclasses.replace(single, images=imgs, K=K), Rr, Tr, metric)
+        e_removed = absolute_errors(dataclasses.replace(single, images=imgs, K=K), Rr, Tr, metric)[0]
         rows.append({
             "category": category, "method": method, "setting": setting,
             "single_image_e_R": float(np.median(e_single)), "heldout_e_R": float(np.median(e_held)),

@@ -9,7 +9,7 @@ import torch
 
 from vpdr.data.crops import box_iou, mask_box
 from vpdr.evaluate.run import checkpoint_views
-from vpdr.evaluate.testsets import crop_to_objects, load_heldout_sequences
+from vpdr.evaluate.testsets import as_training_views, crop_to_objects, load_heldout_sequences
 from vpdr.geometry import project, transform_points
 from vpdr.synth import SynthConfig, generate_sequence
 
@@ -37,6 +37,17 @@ def test_held_out_frames_are_cut_to_the_mask_box(heldout):
         assert max(w, h) == pytest.approx(1 / 1.1, abs=0.03)  # the mask box, enlarged by the margin (0.906-0.917)
         # depth is cut with the image (nearest): every object pixel keeps a depth
         assert ts.depth[i][ts.masks[i]].min() > 0
+
+
+def test_only_held_out_frames_of_crop_trained_checkpoints_are_cut(heldout):
+    import dataclasses
+
+    assert as_training_views(heldout, {"object_crop": False}, 48, 64) is heldout
+    assert as_training_views(dataclasses.replace(heldout, name="single-image"),
+                             {"object_crop": True, "crop_margin": 1.1}, 48, 64).images.shape == heldout.images.shape
+    cut = as_training_views(heldout, {"object_crop": True, "crop_margin": 1.1}, 48, 64)
+    np.testing.assert_array_equal(cut.images, crop_to_objects(heldout, 1.1, 48, 64).images)
+    assert cut.images.shape[1:3] == (48, 64)
 
 
 def test_checkpoint_views_must_agree(tmp_path):

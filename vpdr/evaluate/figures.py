@@ -22,7 +22,7 @@ import numpy as np
 
 from vpdr.evaluate.predictions import vpdr_outputs
 from vpdr.evaluate.run import EvalConfig, _subsample
-from vpdr.evaluate.testsets import TestSet, crop_to_objects, load_heldout_sequences, load_single_image
+from vpdr.evaluate.testsets import TestSet, as_training_views, load_heldout_sequences, load_single_image
 from vpdr.geometry import project, transform_points
 from vpdr.metrics import absolute_pose_errors, adjust_poses, fit_global_similarity, zeta_scale
 from vpdr.predict import false_colour
@@ -423,9 +423,7 @@ def write_figures(categories: Sequence[CategoryFigureInputs], viewpoints_png, de
             continue
         model, ck = load_model(c.checkpoint)
         views = ck.get("input", {"object_crop": False})
-        if views["object_crop"]:  # held-out frames cut as the training views were (as the evaluation does)
-            testsets = [crop_to_objects(ts, views["crop_margin"], model.config.height, model.config.width)
-                        if ts.name == "heldout-sequences" else ts for ts in testsets]
+        testsets = [as_training_views(ts, views, model.config.height, model.config.width) for ts in testsets]
         parts.append(category_panels(model, testsets, c.category, c.modality == "rgbd", cfg, fig_cfg, seed))
         log.info("%s: figure panels %s", c.category, sorted(parts[-1]))
     kw = dict(panel=fig_cfg.panel_inches, dpi=fig_cfg.dpi)

@@ -15,7 +15,7 @@ from vpdr.baselines.berhu import mc_dropout_depth
 from vpdr.baselines.retrieval import ExemplarIndex
 from vpdr.baselines.vpnet import VPNet
 from vpdr.evaluate.predictions import network_inputs, vpdr_outputs, vpnet_outputs
-from vpdr.evaluate.testsets import TestSet, crop_to_objects, load_heldout_sequences, load_single_image
+from vpdr.evaluate.testsets import TestSet, as_training_views, load_heldout_sequences, load_single_image
 from vpdr.geometry import camera_centre, transform_points
 from vpdr.io import open_store
 from vpdr.metrics import (
@@ -60,11 +60,18 @@ def _relative_pairs(group: np.ndarray) -> np.ndarray:
     return np.concatenate(pairs) if pairs else np.zeros((0, 2), int)
 
 
-def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfig) -> dict:
-    """Table 1's columns for one method on one test set."""
+def absolute_errors(ts: TestSet, R, T, metric: bool):
+    """Per scored image (``ts.test``) e_R (deg) and e_C after T_G fitted on ``ts.fit`` (with a scale
+    unless ``metric``). Returns (e_R, e_C, T_G)."""
     tg = fit_global_similarity(ts.R[ts.fit], ts.T[ts.fit], R[ts.fit], T[ts.fit], with_scale=not metric)
     t = ts.test
-    e_R, e_C = absolute_pose_errors(ts.R[t], ts.T[t], R[t], T[t], tg)
+    return (*absolute_pose_errors(ts.R[t], ts.T[t], R[t], T[t], tg), tg)
+
+
+def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfig) -> dict:
+    """Table 1's columns for one method on one test set."""
+    e_R, e_C, tg = absolute_errors(ts, R, T, metric)
+    t = ts.test
     pairs = _relative_pairs(ts.group[t])
     e_Rr, e_Tr = relative_pose_errors(ts.R[t], ts.T[t], R[t], T[t], pairs=pairs)
     dist = np.median(np.linalg.norm(camera_centre(ts.R[t], ts.T[t]), axis=1))
@@ -201,9 +208,7 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
     untrained_cfg = (vp_models.get("vpdr") or next(iter(vp_models.values()))).config if vp_models else ModelConfig()
     views = checkpoint_views(checkpoints)
     size = (untrained_cfg.height, untrained_cfg.width)
-    if views["object_crop"]:  # held-out frames cut as the training views were (single images: already crops)
-        testsets = [crop_to_objects(ts, views["crop_margin"], *size) if ts.name == "heldout-sequences" else ts
-                    for ts in testsets]
+    testsets = [as_training_views(ts, views, *size) for ts in testsets]
     torch.manual_seed(seed)
     vp_models["untrained"] = VpDRNet(untrained_cfg).eval()
     for ts in testsets:

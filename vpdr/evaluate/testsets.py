@@ -110,6 +110,15 @@ def load_heldout_sequences(seq_dirs, gt_dirs, frames_per_sequence: int, seed: in
         group=np.concatenate([np.full(p["n"], p["group"]) for p in parts]), **cat)
 
 
+def as_training_views(ts: TestSet, views: dict, height: int, width: int) -> TestSet:
+    """``ts`` as the network saw its training frames: held-out sequences cut to their objects when the
+    checkpoint trained on object crops (``views``: its ``ck["input"]``); single images are crops already.
+    """
+    if views.get("object_crop") and ts.name == "heldout-sequences":
+        return crop_to_objects(ts, views["crop_margin"], height, width)
+    return ts
+
+
 def crop_to_objects(ts: TestSet, margin: float, height: int, width: int) -> TestSet:
     """The test set cut to its objects the way object-centred training views are
     (:func:`vpdr.data.crops.crop_frame`): each image's mask box enlarged by ``margin``, widened to the

@@ -5,7 +5,12 @@ from snakemake.utils import min_version
 min_version("9.0")
 
 
-configfile: "config.yaml"
+# config.yaml of the working directory: the toy demo here, a run folder's own with --directory.
+# A complete config of the user's (`vpdr init-config` writes one) with `replace_workflow_config:
+# true` replaces it instead of being merged into it key by key, as `--replace-workflow-config` would.
+if not config.get("replace_workflow_config", False):
+
+    configfile: "config.yaml"
 
 
 include: "workflow/rules/common.smk"

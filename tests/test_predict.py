@@ -11,6 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import open3d as o3d
+import pandas as pd
 import pytest
 import torch
 import yaml
@@ -18,9 +19,9 @@ import yaml
 from vpdr.cli import main
 from vpdr.geometry import scale_intrinsics, transform_points
 from vpdr.io import open_store
-from vpdr.io.sequence import read_depth_png, write_rgb
+from vpdr.io.sequence import read_depth_png, read_rgb, write_rgb
 from vpdr.models import ModelConfig
-from vpdr.predict import predict_images
+from vpdr.predict import SUMMARY_COLUMNS, predict_images, read_boxes
 from vpdr.synth import SynthConfig, generate_sequence, write_oracle_store
 from vpdr.train import load_model
 from vpdr.train.__main__ import main as train_main
@@ -147,8 +148,10 @@ def test_cli_stage1_checkpoint_writes_no_clouds(tiny, capsys):
     out = tiny["root"] / "out1"
     assert main(["predict", "--checkpoint", str(tiny["s1"]), "--out", str(out), "--focal", "200",
                  str(tiny["root"] / "view0.png")]) == 0
-    assert sorted(f.name for f in out.iterdir()) == ["view0_depth.png", "view0_depth_sigma.png",
-                                                     "view0_depth_vis.png", "view0_viewpoint.json"]
+    assert sorted(f.name for f in out.iterdir()) == ["summary.csv", "summary.json", "view0_depth.png",
+                                                     "view0_depth_sigma.png", "view0_depth_vis.png",
+                                                     "view0_viewpoint.json"]
+    assert np.isnan(pd.read_csv(out / "summary.csv")["n_cloud_points"].item())
     vp = json.loads((out / "view0_viewpoint.json").read_text())
     np.testing.assert_allclose(vp["K_net"][0][0], 200 / 4, rtol=1e-6)
 
@@ -171,8 +174,23 @@ def test_cli_errors_name_the_file(tiny, tmp_path, capsys):
     assert not (tmp_path / "o1").exists()
     broken = tmp_path / "broken.png"
     broken.write_bytes(ok.read_bytes()[:40])
-    err = _fails(["predict", "--checkpoint", tiny["s2"], "--out", tmp_path / "o2", broken], capsys)
-    assert f"{broken}: unreadable image" in err
+    # no image could be predicted: exit status 1, the reason in one line and in the summary
+    capsys.readouterr()
+    assert main(["predict", "--checkpoint", str(tiny["s2"]), "--out", str(tmp_path / "o2"), str(broken)]) == 1
+    err = capsys.readouterr().err
+    assert f"none of the 1 image(s) could be predicted (reasons in {tmp_path / 'o2' / 'summary.csv'}); " \
+           f"first: {broken}: unreadable image" in err
+    assert pd.read_csv(tmp_path / "o2" / "summary.csv")["status"].tolist() == ["failed"]
+    for args, msg in (([tmp_path / "empty"], f"{tmp_path / 'empty'}: folder holds no images"),
+                      ([str(tmp_path / "*.tif")], f"{tmp_path / '*.tif'}: pattern matches no file"),
+                      (["--boxes", tmp_path / "none.json", ok], f"{tmp_path / 'none.json'}: boxes file not found"),
+                      (["--box", "5", "5", "1", "9", ok], "--box: box [5.0, 5.0, 1.0, 9.0]: expected x1 > x0"),
+                      ([ok, tmp_path / "view0.jpg"], f"{ok} and {tmp_path / 'view0.jpg'} (predict them into")):
+        (tmp_path / "empty").mkdir(exist_ok=True)
+        (tmp_path / "view0.jpg").write_bytes(b"")
+        err = _fails(["predict", "--checkpoint", tiny["s2"], "--out", tmp_path / "o8", *args], capsys)
+        assert msg in err
+    assert not (tmp_path / "o8").exists()
     err = _fails(["predict", "--checkpoint", tmp_path / "none.pt", "--out", tmp_path / "o3", ok], capsys)
     assert "none.pt: checkpoint not found" in err
     err = _fails(["predict", "--checkpoint", broken, "--out", tmp_path / "o3", ok], capsys)
@@ -185,11 +203,17 @@ def test_cli_errors_name_the_file(tiny, tmp_path, capsys):
     cfg.write_text("model:\n  hieght: 60\n")
     err = _fails([*ck, "--config", cfg, "--out", tmp_path / "o5", ok], capsys)
     assert "model.hieght: unknown key" in err
+    assert not any((tmp_path / f"o{i}").exists() for i in range(3, 6))
+    # an image of another size than --intrinsics is skipped, the others go on
     intr = tmp_path / "intrinsics.json"
     intr.write_text(json.dumps({"width": 80, "height": 60, "fx": 70.0, "fy": 70.0, "cx": 39.5, "cy": 29.5}))
-    err = _fails([*ck, "--intrinsics", intr, "--out", tmp_path / "o6", ok], capsys)
-    assert f"{ok}: image is 160x120 but {intr} is for 80x60" in err
-    assert not any((tmp_path / f"o{i}").exists() for i in range(2, 7))
+    small = tmp_path / "small.png"
+    write_rgb(small, cv2.resize(tiny["images"][0], (80, 60), interpolation=cv2.INTER_AREA))
+    assert main([str(a) for a in (*ck, "--intrinsics", intr, "--out", tmp_path / "o6", ok, small)]) == 0
+    rows = pd.read_csv(tmp_path / "o6" / "summary.csv").set_index("name")
+    assert rows.loc["view0", "reason"] == "image is 160x120 but the given intrinsics are for 80x60"
+    assert rows.loc["small", "status"] == "ok" and (tmp_path / "o6" / "small_viewpoint.json").exists()
+    assert not (tmp_path / "o6" / "view0_viewpoint.json").exists()
     # the config the checkpoint was trained with is accepted
     good = tmp_path / "good.yaml"
     good.write_text("model:\n" + "".join(f"  {k}: {json.dumps(v)}\n" for k, v in TINY.to_dict().items()))
@@ -233,3 +257,92 @@ def test_cli_box_is_given_in_corner_coordinates(tiny, tmp_path):
     vp = json.loads((tmp_path / "view0_viewpoint.json").read_text())
     # the whole image as a box: its pixel edges -0.5 .. W - 0.5, enlarged by the checkpoint's margin
     np.testing.assert_allclose(vp["crop_box"], expand_box(np.array([-0.5, -0.5, w - 0.5, h - 0.5]), 1.1, 30 / 40))
+
+
+def test_a_folder_is_predicted_in_batches_and_bad_images_are_skipped(tiny, tmp_path, capsys):
+    """A folder (4 images, a truncated PNG, a text file) with a boxes CSV, in batches of 3: every
+    good image's summary row and files are the single-image prediction of that image (to 1e-5),
+    the corrupt image and the one whose box lies outside it are reported with the reason."""
+    st = open_store(tiny["store"])
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    for name, i in (("a.png", 1), ("b.png", 2), ("c.jpg", 5), ("d.png", 6)):
+        write_rgb(folder / name, cv2.resize(st.frame(i)["image"], (160, 120), interpolation=cv2.INTER_LINEAR))
+    (folder / "corrupt.png").write_bytes((folder / "a.png").read_bytes()[:100])
+    (folder / "notes.txt").write_text("not an image")
+    boxes = tmp_path / "boxes.csv"
+    boxes.write_text("image,x0,y0,x1,y1\na.png,20,10,140,110\nb,0,0,160,120\n# a comment\n"
+                     "d.png,500,500,600,600\nghost.png,0,0,1,1\n")
+    out = tmp_path / "out"
+    capsys.readouterr()
+    assert main(["predict", "--checkpoint", str(tiny["s2"]), "--out", str(out), "--boxes", str(boxes),
+                 "--batch", "3", str(folder)]) == 0
+    err = capsys.readouterr().err
+    assert f"{folder / 'corrupt.png'}: unreadable image (not an image file, or truncated); skipped" in err
+    assert "boxes given for 1 image(s) not among the inputs: ghost.png" in err
+    assert "1 image(s) without a box are shown whole" in err and ": c.jpg" in err
+    rows = pd.read_csv(out / "summary.csv")
+    assert tuple(rows.columns) == SUMMARY_COLUMNS
+    assert rows["name"].tolist() == ["a", "b", "c", "corrupt", "d"]  # sorted by file name
+    assert rows["status"].tolist() == ["ok", "ok", "ok", "failed", "failed"]
+    assert rows.loc[4, "reason"] == "box [500.0, 500.0, 600.0, 600.0] lies outside the 160x120 image"
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["n_images"], summary["n_predicted"], summary["n_failed"]) == (5, 3, 2)
+    assert summary["rows"][3]["reason"] == rows.loc[3, "reason"]
+
+    model, ck = load_model(tiny["s2"])
+    margin = ck.get("input", {"crop_margin": 1.1})["crop_margin"]
+    given = {"a": [20, 10, 140, 110], "b": [0, 0, 160, 120], "c": None}
+    for (_, row), (name, box) in zip(rows.iloc[:3].iterrows(), given.items(), strict=True):
+        image = read_rgb(folder / Path(row["image"]).name)
+        one = predict_images(model, [image], None, K_default=np.array(ck["K_train"]), seed=0, crop_margin=margin,
+                             boxes=None if box is None else np.array([box], float) - 0.5)[0]
+        np.testing.assert_allclose([row[f"R{i}{j}"] for i in range(3) for j in range(3)], one["R"].ravel(), atol=1e-5)
+        np.testing.assert_allclose([row["T_x"], row["T_y"], row["T_z"]], one["T"], atol=1e-5)
+        np.testing.assert_allclose([row["sigma_R"], row["sigma_T"]], [one["sigma_R"], one["sigma_T"]], rtol=1e-5)
+        np.testing.assert_allclose(row["depth_median"], np.median(one["depth"]), rtol=1e-5)
+        np.testing.assert_allclose(row["sigma_depth_median"], np.median(one["sigma_depth"]), rtol=1e-5)
+        assert row["n_cloud_points"] == len(one["cloud_camera"])
+        # the cloud does not depend on the batch: the leave-out draw is the image's own
+        cloud = np.asarray(o3d.io.read_point_cloud(str(out / f"{name}_cloud.ply")).points)
+        np.testing.assert_allclose(cloud, one["cloud_camera"], atol=1e-5)
+        vp = json.loads((out / f"{name}_viewpoint.json").read_text())
+        np.testing.assert_allclose(vp["crop_box"], one["crop_box"], atol=1e-9)
+        assert row["files"].split()[0] == f"{name}_viewpoint.json"
+    assert np.isnan(rows.loc[2, "box_x0"]) and rows.loc[0, "box_x1"] == 140
+    assert not list(out.glob("corrupt_*")) and not list(out.glob("d_*"))
+
+
+def test_glob_and_json_boxes(tiny, tmp_path):
+    """A quoted glob pattern and a JSON boxes file keyed by stem give the rows of --box per image."""
+    out1, out2 = tmp_path / "glob", tmp_path / "one"
+    boxes = tmp_path / "boxes.json"
+    boxes.write_text(json.dumps({"view0": [10, 5, 150, 115]}))
+    ck = ["predict", "--checkpoint", str(tiny["s2"]), "-q"]
+    assert main([*ck, "--out", str(out1), "--boxes", str(boxes), str(tiny["root"] / "view*.png")]) == 0
+    assert main([*ck, "--out", str(out2), "--box", "10", "5", "150", "115", str(tiny["root"] / "view0.png")]) == 0
+    a = pd.read_csv(out1 / "summary.csv").set_index("name")
+    b = pd.read_csv(out2 / "summary.csv").set_index("name")
+    assert list(a.index) == ["view0", "view3"] and np.isnan(a.loc["view3", "box_x0"])
+    cols = [c for c in SUMMARY_COLUMNS if c.startswith(("R", "T_", "sigma", "depth"))]
+    np.testing.assert_allclose(a.loc["view0", cols].astype(float), b.loc["view0", cols].astype(float), atol=1e-5)
+
+
+def test_read_boxes_reports_each_bad_entry(tmp_path):
+    j = tmp_path / "b.json"
+    j.write_text(json.dumps({"a.png": [0, 0, 10, 10], "b": [0, 0, 10], "c": [5, 0, 1, 10], "d": "x"}))
+    boxes, errors = read_boxes(j)
+    np.testing.assert_array_equal(boxes["a.png"], [0, 0, 10, 10])
+    assert set(errors) == {"b", "c", "d"}
+    assert "expected 4 finite numbers" in errors["b"] and "expected x1 > x0 and y1 > y0" in errors["c"]
+    c = tmp_path / "b.csv"
+    c.write_text("a,1,2,3,4\nb,1,2\na,1,2,3,5\ne,0,0,2,2\n")  # no header; a given twice
+    boxes, errors = read_boxes(c)
+    assert set(boxes) == {"e"} and "'a' given twice (line 1 and line 3)" in errors["a"]
+    assert "line 2: expected 5 fields" in errors["b"]
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(ValueError, match="bad.json: not valid JSON"):
+        read_boxes(tmp_path / "bad.json")
+    (tmp_path / "b.txt").write_text("")
+    with pytest.raises(ValueError, match="must be .json or .csv"):
+        read_boxes(tmp_path / "b.txt")

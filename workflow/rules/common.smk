@@ -6,6 +6,7 @@ from pathlib import Path
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
+from vpdr.init_config import category_sequences, folder_config_error
 from vpdr.workflow import config_errors
 
 # Jobs inherit this environment. Snakemake sets OMP_NUM_THREADS to a job's `threads:`; a passive
@@ -19,10 +20,22 @@ try:
     validate(config, schema="../schemas/config.schema.yaml")
 except WorkflowError:
     # Name the offending key (Snakemake's message shows the whole config instead).
+    errors = config_errors(config, CONFIG_SCHEMA)
+    if any(e.startswith("(top level):") and "required property" in e for e in errors):
+        # e.g. --directory RUN with a partial --configfile: RUN has no config.yaml to complete it
+        errors.append(
+            "a config file of your own must be complete (`vpdr init-config DATA_ROOT --out FILE` "
+            f"writes one); the default config is config.yaml in the working directory {os.getcwd()}"
+        )
     raise WorkflowError(
-        "invalid config (see workflow/schemas/config.schema.yaml):\n  "
-        + "\n  ".join(config_errors(config, CONFIG_SCHEMA))
+        "invalid config (see workflow/schemas/config.schema.yaml):\n  " + "\n  ".join(errors)
     ) from None
+
+# Before any job: every category of a user's folder config has its folder (a category merged in
+# from the toy config.yaml under --configfile has none; the message says both ways out).
+_folder_error = folder_config_error(config)
+if _folder_error:
+    raise WorkflowError(_folder_error)
 
 
 wildcard_constraints:
@@ -48,11 +61,8 @@ def synth_sequences(category):
 
 
 def folder_sequences(category):
-    """Sequences of a user's data folder: <root>/<category>/<sequence>/."""
-    root = Path(config["data"]["root"]) / category
-    if not root.is_dir():
-        raise WorkflowError(f"data.root: no folder {root} for category {category!r}")
-    return sorted(p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith("."))
+    """Sequences of a user's data folder: <root>/<category>/<sequence>/ (not testset/)."""
+    return category_sequences(config["data"]["root"], category)
 
 
 def sequences(category):

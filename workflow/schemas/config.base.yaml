@@ -6,6 +6,10 @@ type: object
 additionalProperties: false
 required: [data, seed, categories]
 properties:
+  replace_workflow_config:
+    type: boolean
+    description: "This config is complete on its own: given with --configfile, it replaces the workflow's config.yaml (the toy demo in the repository; a run folder's own with --directory) instead of being merged into it key by key, as snakemake --replace-workflow-config does. Read by the Snakefile before config.yaml; `vpdr init-config` sets it."
+    default: false
   seed:
     type: integer
     description: Seed of every random draw (data generation, training, evaluation).
@@ -70,6 +74,10 @@ properties:
           type: integer
           minimum: 0
           description: Single images of unseen instances in the Pascal3D-style test set (synthetic data only).
+        testset:
+          type: [string, "null"]
+          description: "Folder of the category's single-image test set of the user's own (data.source 'folder'; `vpdr init-config` records <data.root>/<category>/testset/, which is never a sequence). null: none."
+          default: null
         synth:
           type: object
           description: "Overrides of the synth: section for this category (e.g. more frames for RGBD tracking)."

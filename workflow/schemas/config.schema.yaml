@@ -12,6 +12,13 @@ required:
 - seed
 - categories
 properties:
+  replace_workflow_config:
+    type: boolean
+    description: 'This config is complete on its own: given with --configfile, it replaces the workflow''s
+      config.yaml (the toy demo in the repository; a run folder''s own with --directory) instead of being
+      merged into it key by key, as snakemake --replace-workflow-config does. Read by the Snakefile before
+      config.yaml; `vpdr init-config` sets it.'
+    default: false
   seed:
     type: integer
     description: Seed of every random draw (data generation, training, evaluation).
@@ -109,6 +116,14 @@ properties:
           minimum: 0
           description: Single images of unseen instances in the Pascal3D-style test set (synthetic data
             only).
+        testset:
+          type:
+          - string
+          - 'null'
+          description: 'Folder of the category''s single-image test set of the user''s own (data.source
+            ''folder''; `vpdr init-config` records <data.root>/<category>/testset/, which is never a sequence).
+            null: none.'
+          default: null
         synth:
           type: object
           description: 'Overrides of the synth: section for this category (e.g. more frames for RGBD tracking).'
@@ -1179,6 +1194,15 @@ $defs:
         description: the learning rate also drops tenfold for this final fraction of the steps (0 = plateau
           rule only, as the paper); a short fixed budget never sees a plateau
         default: 0.2
+      trunk_lr_scale:
+        type: number
+        description: 'the trunk''s learning rate = this times ``lr`` (0 = frozen trunk): a pretrained
+          trunk fine-tuned at the heads'' rate can fit the training scenes instead (learning bench)'
+        default: 1.0
+      freeze_trunk_bn:
+        type: boolean
+        description: keep the trunk's batch-norm statistics (a pretrained trunk's ImageNet ones)
+        default: false
       grad_clip:
         type: number
         description: clip the gradient norm (robustness to gross SfM errors; 0 = off)
@@ -1474,6 +1498,15 @@ $defs:
         type: number
         description: brightness/contrast jitter amplitude
         default: 0.1
+      trunk_lr_scale:
+        type: number
+        description: the trunk's learning rate = this times the baseline's (0 = frozen), as train.trunk_lr_scale
+          (the baselines train their trunk the way VpDR-Net does)
+        default: 1.0
+      freeze_trunk_bn:
+        type: boolean
+        description: as train.freeze_trunk_bn
+        default: false
       log_every:
         type: integer
         description: steps between loss CSV rows

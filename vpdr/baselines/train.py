@@ -20,7 +20,15 @@ from vpdr.log import progress
 from vpdr.losses import berhu_loss
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train.checkpoint import save_checkpoint
-from vpdr.train.loop import LossLog, colour_jitter, make_optimizer, make_scheduler, step_generator
+from vpdr.train.loop import (
+    LossLog,
+    colour_jitter,
+    make_optimizer,
+    make_scheduler,
+    step_generator,
+    train_mode,
+    trunk_param_groups,
+)
 from vpdr.train.stage1 import input_views
 
 log = logging.getLogger(__name__)
@@ -44,6 +52,9 @@ class BaselineConfig:
     w_T: float = 1.0  # VPNet: weight of the translation regression
     dropout: float = 0.3  # BerHu-Net: dropout before the depth convs (MC-dropout confidence)
     colour_jitter: float = 0.1  # brightness/contrast jitter amplitude
+    trunk_lr_scale: float = 1.0  # the trunk's learning rate = this times the baseline's (0 = frozen),
+    #   as train.trunk_lr_scale (the baselines train their trunk the way VpDR-Net does)
+    freeze_trunk_bn: bool = False  # as train.freeze_trunk_bn
     log_every: int = 10  # steps between loss CSV rows
 
 
@@ -108,7 +119,7 @@ def _train(model, params, data, loss_fn, cfg: BaselineConfig, lr, seed, out_path
     opt, losses = make_optimizer(params, opt_cfg), LossLog(log_csv)
     sched = make_scheduler(opt, opt_cfg)
     window, t0 = [], time.perf_counter()
-    model.train()
+    train_mode(model, cfg.freeze_trunk_bn)
     loader = torch.utils.data.DataLoader(data, batch_size=None, sampler=range(cfg.steps))
     for step, batch in zip(progress(range(cfg.steps), desc=desc), loader, strict=False):
         batch["image"] = colour_jitter(batch["image"], cfg.colour_jitter, step_generator(seed, step, 2))
@@ -119,13 +130,13 @@ def _train(model, params, data, loss_fn, cfg: BaselineConfig, lr, seed, out_path
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        window.append(float(loss))
+        window.append(float(loss.detach()))
         if len(window) == cfg.plateau_window:
             sched.step(float(np.mean(window)))
             window = []
         if step % cfg.log_every == 0:
-            losses.write({"step": step, "lr": opt.param_groups[0]["lr"], "loss": float(loss),
-                          **{k: float(v) for k, v in terms.items()}, "seconds": time.perf_counter() - t0})
+            losses.write({"step": step, "lr": opt.param_groups[0]["lr"], "loss": float(loss.detach()),
+                          **{k: float(v.detach()) for k, v in terms.items()}, "seconds": time.perf_counter() - t0})
     save_checkpoint(out_path, model, model.config, cfg.steps, extra)
     log.info("%s: %d steps in %.0f s", desc, cfg.steps, time.perf_counter() - t0)
     return Path(out_path)
@@ -146,7 +157,7 @@ def train_vpnet(stores, poses, out_path, model_cfg: ModelConfig, cfg: BaselineCo
     net = VPNet(model_cfg, n_bins=cfg.n_bins)
     data = FrameBatches(stores, poses, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps,
                         views=views, clouds=clouds)
-    return _train(net, net.parameters(), data,
+    return _train(net, trunk_param_groups(net, (), cfg.trunk_lr_scale), data,
                   lambda b: vpnet_loss(net(b["image"]), b["R"], b["T"], weight_T=cfg.w_T), cfg, cfg.lr, seed,
                   out_path, log_csv, {"n_bins": cfg.n_bins, "stage": "vpnet", "input": _views(views)}, "VPNet")
 
@@ -160,7 +171,7 @@ def train_berhu(stores, out_path, model_cfg: ModelConfig, cfg: BaselineConfig, s
     """
     torch.manual_seed(seed)
     net = VpDRNet(dataclasses.replace(model_cfg, depth_dropout=cfg.dropout, pcl_branch=False))
-    params = [p for n, p in net.named_parameters() if not n.startswith("vp.")]
+    params = trunk_param_groups(net, ("vp.",), cfg.trunk_lr_scale)
 
     def loss_fn(b):
         d = net(b["image"])["depth"]

@@ -44,6 +44,9 @@ class TrainConfig:
     min_lr: float = 1.0e-5  # the learning rate never drops below this
     decay_last: float = 0.2  # the learning rate also drops tenfold for this final fraction of the
     #   steps (0 = plateau rule only, as the paper); a short fixed budget never sees a plateau
+    trunk_lr_scale: float = 1.0  # the trunk's learning rate = this times ``lr`` (0 = frozen trunk): a
+    #   pretrained trunk fine-tuned at the heads' rate can fit the training scenes instead (learning bench)
+    freeze_trunk_bn: bool = False  # keep the trunk's batch-norm statistics (a pretrained trunk's ImageNet ones)
     grad_clip: float = 10.0  # clip the gradient norm (robustness to gross SfM errors; 0 = off)
     # --- loss weights (the paper: "set empirically to achieve convergence") ---
     w_R: float = 1.0  # rotation loss L_R (or l_R)
@@ -98,6 +101,8 @@ class TrainConfig:
                 raise ValueError(f"train.{name}: must be >= 1, got {getattr(self, name)!r}")
         if not 0.0 <= self.decay_last < 1.0:
             raise ValueError(f"train.decay_last: expected [0, 1), got {self.decay_last}")
+        if self.trunk_lr_scale < 0:
+            raise ValueError(f"train.trunk_lr_scale: must be >= 0, got {self.trunk_lr_scale}")
         if self.lr <= 0:
             raise ValueError(f"train.lr: must be > 0, got {self.lr}")
 

@@ -30,10 +30,64 @@ log = logging.getLogger(__name__)
 
 
 def make_optimizer(params, cfg):
-    """SGD with momentum (the paper) or Adam (``cfg.optimizer``, ``lr``, ``momentum``, ``weight_decay``)."""
+    """SGD with momentum (the paper) or Adam (``cfg.optimizer``, ``lr``, ``momentum``, ``weight_decay``).
+
+    ``params``: tensors, or parameter groups (dicts) whose ``lr_scale`` multiplies ``cfg.lr``
+    (see :func:`trunk_param_groups`).
+    """
+    groups = [dict(g) for g in params] if params and isinstance(params[0], dict) else [{"params": list(params)}]
+    for g in groups:
+        g["lr"] = cfg.lr * g.pop("lr_scale", 1.0)
     if cfg.optimizer == "adam":
-        return torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    return torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+        return torch.optim.Adam(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    return torch.optim.SGD(groups, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+
+
+def trunk_param_groups(model: torch.nn.Module, exclude: tuple[str, ...] = (), trunk_lr_scale: float = 1.0):
+    """The trained parameters of ``model`` as optimizer groups: ``trunk.*`` at ``trunk_lr_scale``
+    times the learning rate, the rest at the learning rate.
+
+    A pretrained trunk fine-tuned at the heads' rate can lose what ImageNet gave it to fit the
+    training scenes (the learning bench measures it); ``trunk_lr_scale: 0`` freezes it (its
+    parameters stop requiring gradients, which also skips the trunk's backward pass).
+
+    Args:
+        exclude: name prefixes left out (e.g. ``("pcl.",)``: stage 2's branch).
+
+    Returns:
+        a list of ``{"params": [...], "lr_scale": float}`` for :func:`make_optimizer`.
+    """
+    trunk, rest = [], []
+    for name, p in model.named_parameters():
+        if name.startswith(exclude):
+            continue
+        (trunk if name.startswith("trunk.") else rest).append(p)
+    if trunk_lr_scale == 0:
+        for p in trunk:
+            p.requires_grad_(False)
+        trunk = []
+    return [g for g in ({"params": trunk, "lr_scale": trunk_lr_scale}, {"params": rest, "lr_scale": 1.0})
+            if g["params"]]
+
+
+def group_params(params) -> list:
+    """The tensors of ``params`` (tensors or parameter groups), e.g. for gradient clipping."""
+    if params and isinstance(params[0], dict):
+        return [p for g in params for p in g["params"]]
+    return list(params)
+
+
+def train_mode(model: torch.nn.Module, freeze_trunk_bn: bool = False) -> None:
+    """``model.train()``, with the trunk's batch-norm layers in eval mode when ``freeze_trunk_bn``.
+
+    Small batches of object crops give noisy batch statistics; a pretrained trunk then keeps the
+    ImageNet running mean and variance it was trained with.
+    """
+    model.train()
+    if freeze_trunk_bn and hasattr(model, "trunk"):
+        for m in model.trunk.modules():
+            if isinstance(m, (torch.nn.BatchNorm1d, torch.nn.BatchNorm2d)):
+                m.eval()
 
 
 def make_scheduler(opt, cfg):
@@ -184,6 +238,7 @@ def fit(*, desc: str, model: torch.nn.Module, params: list, data: torch.utils.da
     """
     stateful = stateful or {}
     opt = make_optimizer(params, cfg)
+    clip = group_params(params)
     sched = make_scheduler(opt, cfg)
     start, window = 0, []
     ck = resumable.load()
@@ -219,7 +274,7 @@ def fit(*, desc: str, model: torch.nn.Module, params: list, data: torch.utils.da
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            torch.nn.utils.clip_grad_norm_(clip, cfg.grad_clip)
         opt.step()
         window.append(float(loss.detach()))
         if len(window) == cfg.plateau_window:

@@ -35,7 +35,7 @@ from vpdr.losses import ScaleTracker, depth_nll, viewpoint_loss
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train.checkpoint import save_checkpoint
 from vpdr.train.config import TrainConfig
-from vpdr.train.loop import Resumable, colour_jitter, fit, run_signature, step_generator
+from vpdr.train.loop import Resumable, colour_jitter, fit, run_signature, step_generator, train_mode, trunk_param_groups
 from vpdr.train.monitor import relative_rotation_errors
 
 log = logging.getLogger(__name__)
@@ -101,11 +101,12 @@ def stage1_step(model: VpDRNet, batch: dict, names: list[str], scale: ScaleTrack
         warp_depth = None
         if aug_cfg.depth_source == "network" and model.depth is not None:
             # the network's own depth (almost no holes), in the sequence's units: d = d_hat / lambda
-            was = model.training
+            modes = [m.training for m in model.modules()]  # restored module by module (frozen BN stays)
             model.eval()
             with torch.no_grad():
                 d_hat = model(batch["image"].flatten(0, 1))["depth"].view(B, 2, *batch["depth"].shape[2:])
-            model.train(was)
+            for m, mode in zip(model.modules(), modes, strict=True):
+                m.training = mode
             lam = scale.get(names, metric).view(B, 1, 1, 1)
             warp_depth = d_hat / lam
         aug = augment_batch(batch, aug_cfg, gen, depth=warp_depth)
@@ -190,7 +191,7 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
                                         stage=1, **({"clouds": clouds} if clouds else {})))
     torch.manual_seed(seed)
     model = VpDRNet(model_cfg)
-    params = [p for n, p in model.named_parameters() if not n.startswith("pcl.")]
+    params = trunk_param_groups(model, ("pcl.",), cfg.trunk_lr_scale)
     scale = ScaleTracker(cfg.scale_momentum)
     data = PairBatches(stores, views, seed=seed, n_steps=cfg.steps, clouds=clouds)
 
@@ -201,7 +202,7 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
     t0 = time.perf_counter()
     last = fit(desc="stage 1", model=model, params=params, data=data, n_steps=cfg.steps, step_fn=step_fn,
                cfg=cfg, resumable=resumable, log_csv=log_csv, stateful={"scale": scale},
-               stop_after=stop_after)
+               set_mode=lambda: train_mode(model, cfg.freeze_trunk_bn), stop_after=stop_after)
     if last < cfg.steps:
         return out_path  # stopped early on purpose (stop_after): no final checkpoint
     model.eval()

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +15,15 @@ from vpdr.baselines.berhu import mc_dropout_depth
 from vpdr.baselines.retrieval import ExemplarIndex
 from vpdr.baselines.vpnet import VPNet
 from vpdr.evaluate.predictions import network_inputs, vpdr_outputs, vpnet_outputs
-from vpdr.evaluate.testsets import TestSet, as_training_views, load_heldout_sequences, load_single_image
+from vpdr.evaluate.testsets import (
+    TestSet,
+    as_training_views,
+    load_folder_testset,
+    load_heldout_sequences,
+    load_single_image,
+)
 from vpdr.geometry import camera_centre, transform_points
+from vpdr.geometry.benchmark_cameras import pascal3d_azimuth
 from vpdr.io import open_store
 from vpdr.metrics import (
     absolute_pose_errors,
@@ -28,6 +35,7 @@ from vpdr.metrics import (
     viou,
     zeta_scale,
 )
+from vpdr.metrics.pose import AVP_BINS, adjust_poses, average_viewpoint_precision
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.parallel import map_pieces
 
@@ -48,6 +56,12 @@ class EvalConfig:
     max_points: int = 10000  # clouds are subsampled to this many points before the metrics
     threads: int = 1  # test images whose cloud metrics run at once (set from the rule's threads:)
     scheduler: str = ""  # dask.distributed scheduler address (tcp://host:8786) for the cloud metrics; "" = here
+    testset_crop_margin: float = 1.1  # folder test sets (categories.<c>.testset): each annotated box is
+    #   enlarged by this factor about its centre before its aspect is fixed (the synthetic test crops'
+    #   synth.test_crop_margin; 1 = the paper's Pascal3D crops); an image without a box, or whose box is the
+    #   whole image, is used whole
+    testset_size: tuple[int, int] | None = None  # folder test sets: (height, width) of the crops in pixels;
+    #   null = the network's input size
 
 
 def _relative_pairs(group: np.ndarray) -> np.ndarray:
@@ -69,9 +83,12 @@ def absolute_errors(ts: TestSet, R, T, metric: bool):
 
 
 def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfig) -> dict:
-    """Table 1's columns for one method on one test set."""
+    """Table 1's columns for one method on one test set, and AVP (supp. B.2) for
+    :data:`vpdr.metrics.pose.AVP_BINS` azimuth bins: the given boxes as detections ranked by
+    ``conf_R``, Pascal3D+'s azimuth of the GT and of the T_G-adjusted predicted rotations."""
     e_R, e_C, tg = absolute_errors(ts, R, T, metric)
     t = ts.test
+    az_gt, az_pred = pascal3d_azimuth(ts.R[t]), pascal3d_azimuth(adjust_poses(R[t], T[t], tg)[0])
     pairs = _relative_pairs(ts.group[t])
     e_Rr, e_Tr = relative_pose_errors(ts.R[t], ts.T[t], R[t], T[t], pairs=pairs)
     dist = np.median(np.linalg.norm(camera_centre(ts.R[t], ts.T[t]), axis=1))
@@ -80,6 +97,7 @@ def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfi
         "e_R_rel": float(np.median(e_Rr)), "e_T_rel": float(np.median(e_Tr)),
         "AP_eR": average_precision(conf_R[t], e_R < cfg.ap_rotation_deg),
         "AP_eC": average_precision(conf_C[t], e_C < cfg.ap_centre * dist),
+        **{f"AVP_{n}": average_viewpoint_precision(conf_R[t], az_gt, az_pred, n) for n in AVP_BINS},
         "n_images": int(t.sum()), "s_G": float(tg.s_G),
     }
 
@@ -182,7 +200,7 @@ def checkpoint_views(checkpoints: dict) -> dict:
 
 def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, checkpoints: dict,
                       testset_dir=None, heldout_sequences=(), heldout_ground_truth=(),
-                      train_stores=(), train_clouds=()) -> dict:
+                      train_stores=(), train_clouds=(), folder_testset=None) -> dict:
     """All rows of one category.
 
     Args:
@@ -192,6 +210,10 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
         testset_dir: the single-image test set (synthetic data), or None.
         heldout_sequences, heldout_ground_truth: folders of the held-out sequences and their GT.
         train_stores, train_clouds: training stores and fused clouds (exemplars for retrieval).
+        folder_testset: a user's single-image test set folder (plain, Pascal3D+ or CO3D;
+            :func:`vpdr.evaluate.testsets.load_folder_testset`), or None. Its images that cannot be
+            used are listed in the result's ``testset_errors``; the others are scored. Besides the
+            pose rows it gets completion rows on its scored images that have a cloud.
     """
     rng = np.random.default_rng(seed)
     metric = modality == "rgbd"
@@ -209,6 +231,16 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
     views = checkpoint_views(checkpoints)
     size = (untrained_cfg.height, untrained_cfg.width)
     testsets = [as_training_views(ts, views, *size) for ts in testsets]
+    folder_ts = None
+    if folder_testset is not None:  # crops of the network's size unless evaluate.testset_size says otherwise
+        folder_ts = load_folder_testset(folder_testset, cfg.fit_fraction, tuple(cfg.testset_size or size),
+                                        cfg.testset_crop_margin, category=category, cloud_points=cfg.max_points)
+        for e in folder_ts.errors:
+            log.warning("test set: %s", e)
+        log.info("folder test set %s: %d images (%d scored), %d problems", folder_testset, len(folder_ts),
+                 int(folder_ts.test.sum()), len(folder_ts.errors))
+        out["testset_errors"] = folder_ts.errors
+        testsets.insert(0, folder_ts)
     torch.manual_seed(seed)
     vp_models["untrained"] = VpDRNet(untrained_cfg).eval()
     for ts in testsets:
@@ -216,13 +248,15 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
                  for k, m in vp_models.items()}
         rand = rng.uniform(size=len(ts))
         rows = []
+        ts_metric = metric and ts.units == "metres"  # a Pascal3D+ / CO3D test set: T_G with a scale
         for k, p in preds.items():
             confR, confC = (-p["sigma_R"], -p["sigma_T"]) if k != "noprob" else (rand, rand)
-            rows.append((k, pose_metrics(ts, p["R"], p["T"], confR, confC, metric, cfg)))
+            rows.append((k, pose_metrics(ts, p["R"], p["T"], confR, confC, ts_metric, cfg)))
         for k in ("vpnet_aligned", "vpnet_supervised"):
             if k in checkpoints:
                 p = vpnet_outputs(load_vpnet(checkpoints[k]), ts.images, ts.K)
-                rows.append((k, pose_metrics(ts, p["R"], p["T"], p["confidence"], p["confidence"], metric, cfg)))
+                rows.append((k, pose_metrics(ts, p["R"], p["T"], p["confidence"], p["confidence"], ts_metric,
+                                             cfg)))
         names = {"vpdr": ("unsupervised", "VpDR-Net"), "untrained": ("none", "VpDR-Net untrained"),
                  "vpnet_aligned": ("unsupervised", "VPNet + aligned"),
                  "vpnet_supervised": ("fully supervised", "VPNet")}
@@ -239,7 +273,20 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
                                                   train_clouds, views, size)
             if metric and "vpdr" in preds:
                 out["depth"] += _depth_rows(category, ts, preds["vpdr"], checkpoints.get("berhu"), cfg, rng)
+        elif ts is folder_ts:
+            idx = np.flatnonzero(ts.test & np.array([len(ts.clouds[i]) > 0 for i in ts.instance], bool))
+            if len(idx):
+                out["completion"] += _completion_rows(
+                    category, _subset(ts, idx), {k: {a: v[idx] for a, v in p.items()} for k, p in preds.items()},
+                    ts_metric, cfg, rng, train_stores, train_clouds, views, size)
     return out
+
+
+def _subset(ts: TestSet, idx: np.ndarray) -> TestSet:
+    """The images ``idx`` of ``ts`` (all of them scored)."""
+    per_image = {k: getattr(ts, k)[idx] for k in ("images", "K", "R", "T", "instance", "masks", "depth", "group")
+                 if getattr(ts, k) is not None}
+    return replace(ts, **per_image, fit=np.ones(len(idx), bool), test=np.ones(len(idx), bool))
 
 
 def _completion_rows(category, ts: TestSet, preds, metric, cfg, rng, train_stores, train_clouds, views=None,

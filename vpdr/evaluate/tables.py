@@ -7,10 +7,11 @@ from pathlib import Path
 
 import pandas as pd
 
+AVP_COLUMNS = ["AVP_4", "AVP_8", "AVP_16", "AVP_24"]  # vpdr.metrics.pose.AVP_BINS
 POSEST_COLUMNS = ["class", "test_set", "supervision", "method", "e_R", "e_C", "e_R_rel", "e_T_rel",
-                  "AP_eR", "AP_eC", "n_images"]
+                  "AP_eR", "AP_eC", *AVP_COLUMNS, "n_images"]
 ABLATION_COLUMNS = ["class", "test_set", "method", "e_R", "e_C", "e_R_rel", "e_T_rel", "AP_eR", "AP_eC",
-                    "n_images"]
+                    *AVP_COLUMNS, "n_images"]
 COMPLETION_COLUMNS = ["class", "test_set", "method", "mVIoU", "mD_pcl", "n_images"]
 DEPTH_COLUMNS = ["class", "method", "ranking", "fraction", "rms"]
 

@@ -14,6 +14,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 import open3d as o3d
 
@@ -33,6 +34,10 @@ class TestSet:
         masks: (N, H, W) bool object masks; depth: optional (N, H, W) float32 GT depth (metres).
         group: (N,) int, the sequence of each frame (relative errors use pairs within groups
             for held-out sequences, all pairs for single images).
+        errors: annotations and files of a folder test set that could not be used, one line each
+            naming the file and image (:func:`load_folder_testset`); the other images are scored.
+        units: of T and the clouds (folder test sets: ``CAD units`` for Pascal3D+, ``SfM units``
+            for CO3D; their absolute errors fit T_G with a scale).
     """
 
     name: str
@@ -47,6 +52,8 @@ class TestSet:
     masks: np.ndarray | None = None
     depth: np.ndarray | None = None
     group: np.ndarray | None = None
+    errors: list[str] = field(default_factory=list)
+    units: str = "metres"
 
     def __len__(self) -> int:
         return len(self.images)
@@ -79,6 +86,99 @@ def load_single_image(testset_dir, fit_fraction: float = 0.5) -> TestSet:
         instance=np.array([ids.index(str(a["instance"])) for a in imgs]),
         clouds=[_read_points(d / "instances" / i / seqio.POINTS) for i in ids],
         masks=np.stack(masks), group=np.zeros(n, int))
+
+
+def _folder_crop(r, size: tuple[int, int], margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One record of a folder test set as a single-image crop: (image (h, w, 3), K (3, 3), mask (h, w))."""
+    from vpdr.data.crops import crop_frame, expand_box, mask_box, whole_image_box
+    from vpdr.testsets import check_box
+
+    img = seqio.read_rgb(r.image)
+    H, W = img.shape[:2]
+    if r.image_hw is not None and tuple(r.image_hw) != (H, W):
+        raise ValueError(f"the annotation gives {r.image_hw[1]}x{r.image_hw[0]} pixels, {r.image} has {W}x{H}")
+    mask = np.ones((H, W), bool)
+    if r.mask is not None:
+        raw = cv2.imread(str(r.mask), cv2.IMREAD_GRAYSCALE)
+        if raw is None:
+            raise ValueError(f"{r.mask}: mask missing or unreadable")
+        if raw.shape != (H, W):
+            raise ValueError(f"{r.mask}: mask of {raw.shape[1]}x{raw.shape[0]} pixels, the image has {W}x{H}")
+        mask = raw > 127
+    box = r.box if r.box is not None else (mask_box(mask) if r.box_from_mask and mask.any() else None)
+    whole = whole_image_box((H, W))
+    h, w = size
+    # a box that is the whole image (or none): the image is the object's crop already, no margin
+    if box is None or np.allclose(check_box(box, (H, W)), whole, atol=1e-6):
+        cut = expand_box(whole, 1.0, h / w)
+    else:
+        cut = expand_box(box, margin, h / w)
+    if (H, W) == (h, w) and np.allclose(cut, whole, atol=1e-6):
+        return img, r.K, mask
+    c = crop_frame(img, r.K, cut, (h, w), mask=mask)
+    return c["image"], c["K"], c["mask"]
+
+
+def load_folder_testset(folder, fit_fraction: float = 0.5, size: tuple[int, int] = (96, 128), margin: float = 1.1,
+                        fmt: str = "auto", category: str | None = None, cloud_points: int = 10000) -> TestSet:
+    """A user's single-image test set (:mod:`vpdr.testsets`: plain, Pascal3D+ or CO3D) as the
+    synthetic one is: crops of ``size`` (h, w) around each object's box, K following the crop.
+
+    Each annotated box is enlarged ``margin`` times about its centre and widened to the aspect
+    ``h / w``, as the synthetic test set's mask boxes are (:func:`vpdr.synth.testset.generate_testset`);
+    an image without a box, or whose box is the whole image, is the object's crop already (resized
+    to ``size`` if it has another size). Poses stay as annotated (they do not depend on the crop).
+    The first ``fit_fraction`` of the usable images, in the format's order, fit T_G.
+
+    A record that cannot be used (annotation unreadable or of the wrong shape, R not a rotation,
+    image or mask missing or of another size, box empty or outside the image) is left out and named
+    in ``errors`` with its file and image; the others are scored. A missing or unreadable cloud
+    leaves its images scored for pose only (their cloud is empty; also named in ``errors``).
+
+    Args:
+        cloud_points: samples taken from a mesh cloud (Pascal3D+ CAD models).
+
+    Raises:
+        ValueError when no image is usable (naming the first reasons).
+    """
+    from vpdr.testsets import read_cloud, read_testset
+
+    if len(size) != 2 or min(size) < 1:
+        raise ValueError(f"size: expected (height, width) in pixels, got {size}")
+    fts = read_testset(folder, fmt, category)
+    errors = list(fts.errors)
+    kept, images, Ks, masks = [], [], [], []
+    for r in fts.images:
+        try:
+            im, K, m = _folder_crop(r, tuple(size), margin)
+        except ValueError as e:
+            errors.append(f"{r.name}: {e}")
+            continue
+        kept.append(r)
+        images.append(im)
+        Ks.append(K)
+        masks.append(m)
+    if not kept:
+        raise ValueError(f"{folder}: no usable test image ({len(errors)} left out; first: {'; '.join(errors[:3])})")
+    ids = sorted({r.instance for r in kept if r.instance is not None})
+    clouds = []
+    for i in ids:
+        try:
+            if i not in fts.clouds:
+                raise ValueError("no point cloud")
+            clouds.append(read_cloud(fts.clouds[i], cloud_points))
+        except ValueError as e:
+            clouds.append(np.zeros((0, 3)))
+            errors.append(f"{folder}: instance {i}: {e} (its images are scored for pose only)")
+    clouds.append(np.zeros((0, 3)))  # images of no instance
+    n = len(kept)
+    fit = np.zeros(n, bool)
+    fit[: int(round(fit_fraction * n))] = True
+    return TestSet(
+        name="single-image", images=np.stack(images), K=np.stack(Ks).astype(np.float64),
+        R=np.stack([r.R for r in kept]), T=np.stack([r.T for r in kept]), fit=fit, test=~fit,
+        instance=np.array([ids.index(r.instance) if r.instance is not None else len(ids) for r in kept]),
+        clouds=clouds, masks=np.stack(masks), group=np.zeros(n, int), errors=errors, units=fts.units)
 
 
 def load_heldout_sequences(seq_dirs, gt_dirs, frames_per_sequence: int, seed: int) -> TestSet:

@@ -1,7 +1,7 @@
 """Users' captures in other layouts and formats -> the project's sequence layout.
 
 - :func:`detect_layout`, :func:`ingest_sequence` (:mod:`vpdr.ingest.layouts`): image folders (with
-  optional OpenCV distortion), Redwood/LDOS and 7-Scenes RGBD, Middlebury, nerfstudio captures.
+  optional OpenCV distortion), Redwood/LDOS and 7-Scenes RGBD, Middlebury, nerfstudio and CO3D captures.
 - :mod:`vpdr.ingest.formats`: readers of reference-pose files (7-Scenes ``.pose.txt``, Middlebury
   ``*_par.txt``, ``transforms.json``, COLMAP text models) into world-to-camera OpenCV cameras.
 

@@ -11,6 +11,9 @@ Layouts (:data:`LAYOUTS`):
   camera-to-world, ``camera-intrinsics.txt`` 3x3).
 - ``middlebury``: Middlebury multi-view (images + ``*_par.txt``, ``P = K [R | t]``).
 - ``nerfstudio``: a ``transforms.json`` (nerfstudio / instant-ngp) next to or above the images.
+- ``co3d``: a CO3D / CO3Dv2 sequence folder (``images/frame000001.jpg``...) whose category folder
+  (the parent) holds ``frame_annotations.jgz`` (:func:`vpdr.testsets.co3d_sequence_cameras`:
+  PyTorch3D NDC cameras). Colour only: CO3D's depth maps are COLMAP's, in the sequence's units.
 
 Reference poses, when a capture has them, go to a separate ground-truth folder
 (``cameras.npz``, :func:`vpdr.io.sequence.write_cameras`) for evaluation only; ``frame_ids`` there
@@ -29,11 +32,13 @@ import numpy as np
 
 from vpdr.ingest import formats
 from vpdr.io import sequence as seqio
+from vpdr.testsets.co3d import FRAME_ANNOTATIONS, co3d_sequence_cameras
 
 log = logging.getLogger(__name__)
 
-LAYOUTS = ("project", "image_folder", "7scenes", "middlebury", "nerfstudio")
+LAYOUTS = ("project", "image_folder", "7scenes", "middlebury", "nerfstudio", "co3d")
 IMAGE_EXT = (".png", ".jpg", ".jpeg")
+CO3D_IMAGES = "images"
 
 
 @dataclass
@@ -69,6 +74,8 @@ def detect_layout(folder) -> str:
         return "nerfstudio"
     if list(folder.glob("*_par.txt")):
         return "middlebury"
+    if (folder / CO3D_IMAGES).is_dir() and (folder.parent / FRAME_ANNOTATIONS).is_file():
+        return "co3d"
     if (folder / seqio.RGB_DIR).is_dir() or (folder / seqio.VIDEO).is_file():
         return "project"
     if _images(folder):
@@ -77,7 +84,7 @@ def detect_layout(folder) -> str:
         f"{folder}: unknown capture layout. Expected one of: rgb/ (+ depth/, intrinsics.json) or video.mp4 "
         "(project / Redwood layout); png/jpg frames in the folder (+ intrinsics.json); "
         "frame-NNNNNN.color.jpg + camera-intrinsics.txt (7-Scenes); images + *_par.txt (Middlebury); "
-        "transforms.json (nerfstudio / instant-ngp)"
+        "transforms.json (nerfstudio / instant-ngp); images/ + ../frame_annotations.jgz (CO3D)"
     )
 
 
@@ -278,6 +285,29 @@ def ingest_sequence(
         hw = _copy_rgb(files, dst)
         _write_K(dst, g["K"][0], hw)
         intr = seqio.read_intrinsics(dst / seqio.INTRINSICS)
+        if cfg.read_ground_truth and ground_truth_dir is not None:
+            _write_gt(ground_truth_dir, g["K"], g["R"], g["T"])
+            gt = Path(ground_truth_dir) / seqio.CAMERAS
+        n = len(files)
+    elif layout == "co3d":
+        g = co3d_sequence_cameras(src)
+        files = g["names"]
+        for f in files:
+            if not f.exists():
+                raise ValueError(f"{src.parent / FRAME_ANNOTATIONS}: lists {f}, which does not exist")
+        _reset(dst)
+        hw = _copy_rgb(files, dst)
+        if tuple(g["sizes"][0]) != tuple(hw):
+            raise ValueError(f"{src.parent / FRAME_ANNOTATIONS}: image.size {g['sizes'][0]} (H, W) but "
+                             f"{files[0]} is {hw[0]}x{hw[1]}; fix the annotation (or the images)")
+        spread = np.abs(g["K"] - g["K"][0]).max() / g["K"][0, 0, 0]
+        if spread < 1e-6:
+            _write_K(dst, g["K"][0], hw)
+            intr = seqio.read_intrinsics(dst / seqio.INTRINSICS)
+        else:  # one camera per sequence is what COLMAP gets: let it estimate it
+            log.warning("%s: the frames' intrinsics differ (up to %.2g of the focal length); no intrinsics.json "
+                        "written, COLMAP estimates them", src, spread)
+            intr = None
         if cfg.read_ground_truth and ground_truth_dir is not None:
             _write_gt(ground_truth_dir, g["K"], g["R"], g["T"])
             gt = Path(ground_truth_dir) / seqio.CAMERAS

@@ -90,3 +90,53 @@ def average_precision(confidence, accurate) -> float:
     if not accurate.any():
         return 0.0
     return float(average_precision_score(accurate, np.asarray(confidence, np.float64)))
+
+
+AVP_BINS = (4, 8, 16, 24)
+"""Azimuth resolutions of Pascal3D+'s AVP (Xiang et al. 2014; supplementary B.2 reports 4)."""
+
+
+def azimuth_bins(azimuth_deg, n_bins: int) -> np.ndarray:
+    """Bin index (0..n_bins-1) of azimuths (degrees) in Pascal3D+'s ``n_bins`` bins, centred on
+    0, 360 / n_bins, ...: bin 0 holds [-180 / n_bins, 180 / n_bins) (the toolbox puts an azimuth
+    exactly on the last bin's upper edge in the last bin; the difference is on a set of measure 0)."""
+    width = 360.0 / n_bins
+    a = np.mod(np.asarray(azimuth_deg, np.float64), 360.0)
+    return (np.floor((a + width / 2) / width).astype(int)) % n_bins
+
+
+def voc_ap(recall, precision) -> float:
+    """PASCAL VOC's interpolated AP (VOCdevkit's ``VOCap``): the area under the precision envelope
+    (the best precision at any recall at least as large) over the recall steps. Hand-written:
+    sklearn's average_precision_score is the non-interpolated AP with recall over positives only."""
+    mrec = np.concatenate([[0.0], np.asarray(recall, np.float64), [1.0]])
+    mpre = np.concatenate([[0.0], np.asarray(precision, np.float64), [0.0]])
+    mpre = np.maximum.accumulate(mpre[::-1])[::-1]
+    i = np.flatnonzero(mrec[1:] != mrec[:-1]) + 1
+    return float(np.sum((mrec[i] - mrec[i - 1]) * mpre[i]))
+
+
+def average_viewpoint_precision(confidence, azimuth_gt_deg, azimuth_pred_deg, n_bins: int) -> float:
+    """AVP (Xiang et al. 2014, supplementary B.2) on the given boxes: every test object is one
+    correct detection, ranked by decreasing ``confidence``; a detection counts for the viewpoint
+    precision when its azimuth falls in the ground truth's bin. As the Pascal3D+ evaluation code,
+    AVP = VOC AP of (recall = detections so far / objects, viewpoint precision = correct
+    viewpoints so far / detections so far). Ties in ``confidence`` keep the input order.
+
+    Args:
+        confidence, azimuth_gt_deg, azimuth_pred_deg: (N,); azimuths in degrees.
+
+    Returns:
+        AVP in [0, 1] (0 for no object).
+    """
+    conf = np.asarray(confidence, np.float64)
+    gt, pred = np.asarray(azimuth_gt_deg, np.float64), np.asarray(azimuth_pred_deg, np.float64)
+    if conf.ndim != 1 or gt.shape != conf.shape or pred.shape != conf.shape:
+        raise ValueError(f"confidence, azimuths: expected (N,) each, got {conf.shape}, {gt.shape}, {pred.shape}")
+    n = len(conf)
+    if n == 0:
+        return 0.0
+    order = np.argsort(-conf, kind="stable")
+    correct = (azimuth_bins(gt, n_bins) == azimuth_bins(pred, n_bins))[order]
+    k = np.arange(1, n + 1)
+    return voc_ap(k / n, np.cumsum(correct) / k)

@@ -291,6 +291,13 @@ def evaluation_inputs(wildcards):
     return inputs
 
 
+def folder_testset(wildcards):
+    """A user's single-image test set folder (categories.<c>.testset; data.source folder), or none.
+    A relative path is relative to the working directory."""
+    path = category_config(wildcards.category).get("testset")
+    return path if config["data"]["source"] == "folder" and path else []
+
+
 TABLES = ["results/tables/posest.csv", "results/tables/ablation.csv", "results/tables/completion.csv",
           "results/tables/depth.csv", "results/figures/depth_rms.png"]
 

@@ -4,6 +4,7 @@
 rule evaluate:
     input:
         unpack(evaluation_inputs),
+        folder_testset=folder_testset,
     output:
         "results/eval/{category}.json",
     params:

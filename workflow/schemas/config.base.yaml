@@ -43,7 +43,7 @@ properties:
         default: null
       layout:
         type: string
-        enum: [auto, project, image_folder, 7scenes, middlebury, nerfstudio]
+        enum: [auto, project, image_folder, 7scenes, middlebury, nerfstudio, co3d]
         description: "Layout of each sequence folder under root (source 'folder' only): 'auto' detects it per sequence; 'project' is used in place, any other is converted by the ingest rule into resources/ingested/ (reference poses, when the capture has them, go to its ground_truth/ folder for the quality report only)."
         default: auto
     required: [source]

@@ -74,6 +74,7 @@ properties:
         - 7scenes
         - middlebury
         - nerfstudio
+        - co3d
         description: 'Layout of each sequence folder under root (source ''folder'' only): ''auto'' detects
           it per sequence; ''project'' is used in place, any other is converted by the ingest rule into
           resources/ingested/ (reference poses, when the capture has them, go to its ground_truth/ folder
@@ -1555,6 +1556,20 @@ $defs:
         description: dask.distributed scheduler address (tcp://host:8786) for the cloud metrics; "" =
           here
         default: ''
+      testset_crop_margin:
+        type: number
+        description: 'folder test sets (categories.<c>.testset): each annotated box is enlarged by this
+          factor about its centre before its aspect is fixed (the synthetic test crops'' synth.test_crop_margin;
+          1 = the paper''s Pascal3D crops); an image without a box, or whose box is the whole image, is
+          used whole'
+        default: 1.1
+      testset_size:
+        type:
+        - array
+        - 'null'
+        description: 'folder test sets: (height, width) of the crops in pixels; null = the network''s
+          input size'
+        default: null
   figures:
     type: object
     additionalProperties: false

@@ -17,5 +17,6 @@ result = evaluate_category(
     sm.params.seed, {m: sm.input.get(m) for m in methods if sm.input.get(m)},
     testset_dir=sm.input.get("testset"), heldout_sequences=sm.input.get("heldout_sequences", []),
     heldout_ground_truth=sm.input.get("heldout_ground_truth", []),
-    train_stores=[s for s, _ in pairs], train_clouds=[c for _, c in pairs])
+    train_stores=[s for s, _ in pairs], train_clouds=[c for _, c in pairs],
+    folder_testset=sm.input.get("folder_testset") or None)
 write_json(sm.output[0], result)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The learning bench (config/learn.yaml): one DAG run per lever setting on the same synthetic data,
 # then benchmarks/bench_generalization.py collects one row per category and method.
-#   benchmarks/learn_bench.sh [RUNS_DIR] [OUT_CSV]     (from the repository root; ~1.5 h on 2 cores)
+#   benchmarks/learn_bench.sh [RUNS_DIR] [OUT_CSV]     (from the repository root; ~3 h on 2 cores)
 set -euo pipefail
 ROOT=$(pwd)
 RUNS=${1:-runs/learn}
@@ -32,3 +32,28 @@ cp -r "$RUNS/levers/results/stores" "$RUNS/levers/results/oracle_clouds" "$RUNS/
 echo "train: {steps: 2000, augment_warmup: 600, checkpoint_every: 500}" > "$RUNS/levers_2000_steps.yaml"
 "${SMK[@]}" "$ROOT/$RUNS/levers_2000_steps.yaml" --directory "$RUNS/levers_2000_steps" results/models/car/vpdr/stage1.pt
 python_bench --workdir "$RUNS/levers_2000_steps" --setting levers_2000_steps
+# 4. why single images fail: the same unseen instances and views with training-like cameras
+.venv/bin/python benchmarks/bench_camera_gap.py --workdir "$RUNS/levers" --methods vpdr vpnet_supervised \
+    --setting levers --out "${OUT%.csv}_camera_gap.csv" --append
+# 5. the levers with a frozen ImageNet trunk (batch-norm statistics kept), same data
+mkdir -p "$RUNS/frozen_trunk/results"
+cp -r "$RUNS/levers/resources" "$RUNS/frozen_trunk/"
+cp -r "$RUNS/levers/results/stores" "$RUNS/levers/results/oracle_clouds" "$RUNS/frozen_trunk/results/"
+cat > "$RUNS/frozen_trunk.yaml" <<'YAML'
+train: {trunk_lr_scale: 0.0, freeze_trunk_bn: true}
+baselines: {trunk_lr_scale: 0.0, freeze_trunk_bn: true}
+YAML
+"${SMK[@]}" "$ROOT/$RUNS/frozen_trunk.yaml" --directory "$RUNS/frozen_trunk" "${MODELS[@]}"
+python_bench --workdir "$RUNS/frozen_trunk" --setting frozen_trunk
+.venv/bin/python benchmarks/bench_camera_gap.py --workdir "$RUNS/frozen_trunk" --methods vpdr vpnet_supervised \
+    --setting frozen_trunk --out "${OUT%.csv}_camera_gap.csv" --append
+# 6. walk-around videos filmed from 0.95-2.3 object sizes (synth.radius; the single images' cameras
+#    are 1.4-2.2 sizes away): new sequences, the same single-image set
+mkdir -p "$RUNS/far_videos/resources/synth/car"
+cp -r "$RUNS/levers/resources/synth/car/testset" "$RUNS/far_videos/resources/synth/car/"
+echo "synth: {radius: [0.95, 2.3]}" > "$RUNS/far_videos.yaml"
+"${SMK[@]}" "$ROOT/$RUNS/far_videos.yaml" --directory "$RUNS/far_videos" "${DATA[@]}" \
+    results/models/car/vpnet_supervised/model.pt
+python_bench --workdir "$RUNS/far_videos" --setting far_videos --n-train 30 --metric 0
+.venv/bin/python benchmarks/bench_camera_gap.py --workdir "$RUNS/far_videos" --methods vpnet_supervised \
+    --setting far_videos --out "${OUT%.csv}_camera_gap.csv" --append

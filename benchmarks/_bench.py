@@ -34,6 +34,16 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
+def other_settings(path, setting: str) -> list[dict]:
+    """Rows of an existing CSV ``path`` whose ``setting`` is not ``setting`` (``--append``: a rerun
+    of one setting replaces its rows); [] when there is no file yet."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        return [r for r in csv.DictReader(f) if r["setting"] != setting]
+
+
 def write_csv(path, rows: list[dict], keys: list[str] | None = None) -> Path:
     """Write ``rows`` with columns ``keys`` (default: every key, in first-seen order)."""
     if keys is None:

@@ -26,13 +26,12 @@ object size), ``e_R`` (median, T_G on the first half), ``e_R_rel`` (all pairs: n
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import json
 from pathlib import Path
 
 import numpy as np
-from _bench import write_csv  # benchmarks/ is on sys.path when run as a script
+from _bench import other_settings, write_csv  # benchmarks/ is on sys.path when run as a script
 from bench_generalization import FLIP_DEG, METHODS, checkpoint_path, predict
 
 from vpdr.config import from_dict
@@ -89,10 +88,7 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/camera_gap.csv"))
     ap.add_argument("--append", action="store_true", help="add the rows to an existing --out")
     a = ap.parse_args(argv)
-    rows = []
-    if a.append and a.out.exists():
-        with open(a.out, newline="") as f:
-            rows = [r for r in csv.DictReader(f) if r["setting"] != a.setting]
+    rows = other_settings(a.out, a.setting) if a.append else []
     for cat in a.categories:
         synth = a.workdir / "resources" / "synth" / cat
         meta = _run_config(a.workdir)

@@ -23,12 +23,11 @@ training views were):
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 from pathlib import Path
 
 import numpy as np
-from _bench import write_csv  # benchmarks/ is on sys.path when run as a script
+from _bench import other_settings, write_csv  # benchmarks/ is on sys.path when run as a script
 
 from vpdr.evaluate.diagnose import edited_images
 from vpdr.evaluate.predictions import vpdr_outputs, vpnet_outputs
@@ -134,10 +133,7 @@ def main(argv=None) -> None:
     ap.add_argument("--metric", type=int, choices=(0, 1), default=None, help="metric poses (RGBD); read from "
                     "the VpDR-Net checkpoint when there is one")
     a = ap.parse_args(argv)
-    rows = []
-    if a.append and a.out.exists():
-        with open(a.out, newline="") as f:
-            rows = [r for r in csv.DictReader(f) if r["setting"] != a.setting]
+    rows = other_settings(a.out, a.setting) if a.append else []
     for cat in a.categories:
         rows += category_rows(a.workdir, cat, a.setting, a.frames, a.seed, a.n_train,
                               None if a.metric is None else bool(a.metric))

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 from _bench import other_settings, write_csv  # benchmarks/ is on sys.path when run as a script
-from bench_generalization import FLIP_DEG, METHODS, checkpoint_path, predict
+from bench_generalization import FLIP_DEG, METHODS, checkpoint_path, predict, run_config
 
 from vpdr.config import from_dict
 from vpdr.evaluate.run import absolute_errors, load_vpdr, load_vpnet
@@ -44,14 +44,6 @@ from vpdr.synth import SynthConfig, generate_testset
 COLUMNS = ["category", "method", "setting", "variant", "test_focal", "fov_deg", "distance_p10", "distance_p50",
            "distance_p90", "e_R", "e_R_rel", "flip_rate", "n_images"]
 DIST_COLUMNS = ["distance_p10", "distance_p50", "distance_p90"]
-
-
-def _run_config(workdir: Path) -> dict:
-    """The run's resolved config (Snakemake writes none; the synth sequences' meta.json carry theirs)."""
-    metas = sorted((workdir / "resources" / "synth").glob("*/ground_truth/*/meta.json"))
-    if not metas:
-        raise ValueError(f"{workdir}/resources/synth: no ground_truth/*/meta.json (run the DAG first)")
-    return json.loads(metas[0].read_text())
 
 
 def training_distances(synth: Path, names: list[str]) -> tuple[np.ndarray, list[tuple[Path, str]]]:
@@ -91,7 +83,7 @@ def main(argv=None) -> None:
     rows = other_settings(a.out, a.setting) if a.append else []
     for cat in a.categories:
         synth = a.workdir / "resources" / "synth" / cat
-        meta = _run_config(a.workdir)
+        meta = run_config(a.workdir)
         cfg = from_dict(SynthConfig, meta["config"], "synth")
         seed = int(meta["seed"])
         ann = json.loads((synth / "testset" / "annotations.json").read_text())

@@ -17,30 +17,84 @@ training views were):
   *different* sequences (no T_G involved: does the network put two scenes in one frame?);
 - ``object_removed_e_R``: single images with the object's box filled by a flat colour (the
   answer should then be at chance, ~ 90-120 deg: it must come from the object);
-- ``flip_rate``: share of single images more than 150 deg off (front/back confusions).
+- ``flip_rate``: share of single images more than 150 deg off (front/back confusions);
+- ``validation_single_image_e_R``, ``validation_flip_rate``: the same single-image protocol on
+  *training-split* instances no model trained on (the held-out sequences' objects, then never-filmed
+  ones: ``--validation-instances``, 20; ``--validation-images``, 200, half of them scored; new views
+  and scenes: ``resources/synth/<c>/validation_single``, rendered once with the run's generator
+  settings). The test instances are never used to choose a setting: these columns are what a
+  setting is chosen on;
+- ``*_ci90``: bootstrap 90% interval of those medians (differences inside it are noise).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import re
 from pathlib import Path
 
 import numpy as np
+import scipy.stats
 from _bench import other_settings, write_csv  # benchmarks/ is on sys.path when run as a script
 
+from vpdr.config import from_dict
 from vpdr.evaluate.diagnose import edited_images
 from vpdr.evaluate.predictions import vpdr_outputs, vpnet_outputs
 from vpdr.evaluate.run import absolute_errors, checkpoint_views, load_vpdr, load_vpnet
 from vpdr.evaluate.testsets import as_training_views, load_heldout_sequences, load_single_image
 from vpdr.metrics.pose import relative_pose_errors
+from vpdr.synth import SynthConfig, generate_testset
 from vpdr.train import load_checkpoint
 
 METHODS = ("vpdr", "vpnet_aligned", "vpnet_supervised")
 FLIP_DEG = 150.0
 COLUMNS = ["category", "method", "setting", "single_image_e_R", "heldout_e_R", "cross_sequence_e_R_rel",
            "object_removed_e_R", "flip_rate", "training_stores", "n_train_sequences", "n_single_images",
-           "n_heldout_frames"]
+           "n_heldout_frames", "validation_single_image_e_R", "validation_flip_rate",
+           "single_image_e_R_ci90", "validation_single_image_e_R_ci90", "n_validation_images"]
+
+
+def median_ci90(e: np.ndarray, seed: int = 0) -> str:
+    """Bootstrap 90% interval of the median of ``e`` (degrees), "lo-hi": with 50 scored images and
+    20-35% front/back flips the median moves by tens of degrees between resamples."""
+    r = scipy.stats.bootstrap((e,), np.median, confidence_level=0.9, n_resamples=2000, method="percentile",
+                              random_state=np.random.default_rng(seed))
+    return f"{r.confidence_interval.low:.1f}-{r.confidence_interval.high:.1f}"
+
+
+def run_config(workdir: Path) -> dict:
+    """The run's resolved generator config and seed (Snakemake writes none; the synth sequences'
+    meta.json carry theirs): ``{"config": {...}, "seed": int, ...}``."""
+    metas = sorted((workdir / "resources" / "synth").glob("*/ground_truth/*/meta.json"))
+    if not metas:
+        raise ValueError(f"{workdir}/resources/synth: no ground_truth/*/meta.json (run the DAG first)")
+    return json.loads(metas[0].read_text())
+
+
+def validation_set(workdir: Path, category: str, held_names: list[str], n_images: int, n_instances: int):
+    """The single-image protocol on ``n_instances`` training-split instances that no model trained
+    on: the held-out sequences' instances, then the training split's next instances (indices past
+    every rendered sequence: never filmed). Rendered once into ``resources/synth/<c>/validation_single``
+    with the run's generator settings. (The held-out sequences alone are 4 instances in
+    config/learn.yaml: too few to choose a setting with.)"""
+    synth = workdir / "resources" / "synth" / category
+    out = synth / "validation_single"
+    idx = [int(re.sub(r"\D", "", n)) for n in held_names]
+    last = max(int(re.sub(r"\D", "", p.name)) for p in (synth / "sequences").iterdir())
+    idx += list(range(last + 1, last + 1 + max(0, n_instances - len(idx))))
+    if (out / "annotations.json").exists():
+        ann = json.loads((out / "annotations.json").read_text())
+        have = sorted(ann["instances"])
+        if have != sorted(f"val{i:03d}" for i in idx) or len(ann["images"]) != n_images:
+            raise ValueError(f"{out}: made for instances {have} ({len(ann['images'])} images), not "
+                             f"{[f'val{i:03d}' for i in idx]} ({n_images}); delete the folder to render it again")
+    else:
+        meta = run_config(workdir)
+        generate_testset(category, out, from_dict(SynthConfig, meta["config"], "synth"), seed=int(meta["seed"]),
+                         n_images=n_images, validation_instances=idx)
+    return load_single_image(out)
 
 
 def checkpoint_path(workdir: Path, category: str, method: str) -> Path:
@@ -68,7 +122,8 @@ def cross_sequence_pairs(group: np.ndarray, max_pairs: int, rng: np.random.Gener
 
 
 def category_rows(workdir: Path, category: str, setting: str, frames: int, seed: int,
-                  n_train: int | None = None, metric: bool | None = None) -> list[dict]:
+                  n_train: int | None = None, metric: bool | None = None, n_validation: int = 20,
+                  n_validation_images: int = 200) -> list[dict]:
     synth = workdir / "resources" / "synth" / category
     single = load_single_image(synth / "testset")
     ckpts = {m: checkpoint_path(workdir, category, m) for m in METHODS}
@@ -88,6 +143,7 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
     if len(held_dirs) < 2:
         raise ValueError(f"{synth}/sequences: {len(held_dirs)} held-out sequence(s); cross-sequence pairs need 2")
     held = load_heldout_sequences(held_dirs, [synth / "ground_truth" / p.name for p in held_dirs], frames, seed)
+    val = validation_set(workdir, category, [p.name for p in held_dirs], n_validation_images, n_validation)
     views = checkpoint_views(ckpts)
     kinds = sorted(p.name for p in (workdir / "results" / "stores").iterdir() if (p / category).is_dir())
     stores = "+".join(kinds)  # oracle (the generator's cameras in a random gauge) or recon
@@ -103,6 +159,8 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         t = ts_held.test
         pairs = cross_sequence_pairs(ts_held.group[t], 20_000, np.random.default_rng(seed))
         e_rel = relative_pose_errors(ts_held.R[t], ts_held.T[t], Rh[t], Th[t], pairs=pairs)[0]
+        Rv, Tv = predict(method, model, val.images, val.K)
+        e_val = absolute_errors(val, Rv, Tv, metric)[0]
         imgs, K = edited_images(single, "object box removed")
         Rr, Tr = predict(method, model, imgs, K)
         e_removed = absolute_errors(dataclasses.replace(single, images=imgs, K=K), Rr, Tr, metric)[0]
@@ -112,7 +170,10 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
             "cross_sequence_e_R_rel": float(np.median(e_rel)), "object_removed_e_R": float(np.median(e_removed)),
             "flip_rate": float(np.mean(e_single > FLIP_DEG)), "training_stores": stores,
             "n_train_sequences": len(trained), "n_single_images": int(single.test.sum()),
-            "n_heldout_frames": int(t.sum()),
+            "n_heldout_frames": int(t.sum()), "validation_single_image_e_R": float(np.median(e_val)),
+            "validation_flip_rate": float(np.mean(e_val > FLIP_DEG)),
+            "single_image_e_R_ci90": median_ci90(e_single, seed),
+            "validation_single_image_e_R_ci90": median_ci90(e_val, seed), "n_validation_images": len(e_val),
         })
         print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
               flush=True)
@@ -132,11 +193,16 @@ def main(argv=None) -> None:
                     "checkpoint when there is one)")
     ap.add_argument("--metric", type=int, choices=(0, 1), default=None, help="metric poses (RGBD); read from "
                     "the VpDR-Net checkpoint when there is one")
+    ap.add_argument("--validation-instances", type=int, default=20, help="training-split instances of the "
+                    "validation single images (the held-out sequences' first, then never-filmed ones)")
+    ap.add_argument("--validation-images", type=int, default=200, help="validation single images (half fit "
+                    "the alignment T_G, half are scored)")
     a = ap.parse_args(argv)
     rows = other_settings(a.out, a.setting) if a.append else []
     for cat in a.categories:
         rows += category_rows(a.workdir, cat, a.setting, a.frames, a.seed, a.n_train,
-                              None if a.metric is None else bool(a.metric))
+                              None if a.metric is None else bool(a.metric), a.validation_instances,
+                              a.validation_images)
     write_csv(a.out, rows, COLUMNS)
 
 

@@ -13,9 +13,15 @@ cloud_comp_med_rel, peak_rss_mb, load_avg`` (``*_rel``: chairs relative to the p
 clouds relative to the object size; ``load_avg``: the machine's 1-minute load when the run
 started, since it is shared and timings scale with it).
 
+``--frame-counts 4 8 16`` adds ``stage = tracking_time`` rows instead: the first n frames of a
+synthetic chair filmed with 20-degree steps at 60x80 (the frames whose tracking once ran for
+minutes per frame: Open3D's ray cast read past its range map) and at 240x320, one row per n and
+method, so that the time per frame can be read against n.
+
 Usage::
 
     python benchmarks/bench_rgbd.py [--chairs 2] [--quick] [--out benchmarks/results/rgbd.csv]
+    python benchmarks/bench_rgbd.py --frame-counts 4 8 16 --out benchmarks/results/rgbd_time.csv
 """
 
 from __future__ import annotations
@@ -75,11 +81,13 @@ def load_sequence(spec: dict):
         view = float(np.median(depths[depths > 0]))
         return colors, depths, K, R, T, {"axis_length": view, "radius": None, "gt": None}
     seq, gt = Path(spec["path"]) / "seq", Path(spec["path"]) / "gt"
-    colors = np.stack([seqio.read_rgb(p) for p in seqio.list_frames(seq / seqio.RGB_DIR)])
-    depths = np.stack([seqio.read_depth_png(p) for p in seqio.list_frames(seq / seqio.DEPTH_DIR)])
+    n = spec.get("first")  # the first n frames only (tracking_time rows)
+    colors = np.stack([seqio.read_rgb(p) for p in seqio.list_frames(seq / seqio.RGB_DIR)[:n]])
+    depths = np.stack([seqio.read_depth_png(p) for p in seqio.list_frames(seq / seqio.DEPTH_DIR)[:n]])
     K = seqio.read_intrinsics(seq / seqio.INTRINSICS)["K"]
     cams = seqio.read_cameras(gt / seqio.CAMERAS)
-    return colors, depths, K, cams["R"], cams["T"], {"axis_length": None, "radius": spec["radius"], "gt": gt}
+    return (colors, depths, K, cams["R"][:n], cams["T"][:n],
+            {"axis_length": None, "radius": spec["radius"], "gt": gt})
 
 
 def _row(spec, **kw):
@@ -88,7 +96,7 @@ def _row(spec, **kw):
     return row
 
 
-def run_tracking(spec: dict, variant: str) -> list[dict]:
+def run_tracking(spec: dict, variant: str, stage: str = "tracking") -> list[dict]:
     """Track one sequence with one variant (in a fresh process); returns one CSV row."""
     from vpdr.reconstruct.rgbd import RGBDConfig, pose_errors, track_rgbd
 
@@ -96,7 +104,7 @@ def run_tracking(spec: dict, variant: str) -> list[dict]:
     colors, depths, K, R_gt, T_gt, extra = load_sequence(spec)
     cfg = RGBDConfig(**VARIANTS[variant])
     res = track_rgbd(colors, depths, K, cfg, name=spec["name"])
-    row = _row(spec, stage="tracking", variant=variant, method=cfg.method, working_scale=cfg.working_scale,
+    row = _row(spec, stage=stage, variant=variant, method=cfg.method, working_scale=cfg.working_scale,
                n_frames=len(depths), seconds_total=round(res.timings["total"], 3),
                seconds_per_frame=round(res.timings["seconds_per_frame"], 4),
                tracked_fraction=round(res.tracked_fraction, 3), status=res.status,
@@ -173,8 +181,12 @@ def main(argv=None) -> None:
     ap.add_argument("--chairs", type=int, default=2, help="synthetic chair sequences (indices 0..n-1)")
     ap.add_argument("--quick", action="store_true", help=f"only the variants {QUICK}")
     ap.add_argument("--variants", nargs="*", default=None, help=f"subset of {list(VARIANTS)}")
+    ap.add_argument("--frame-counts", type=int, nargs="*", default=None,
+                    help="tracking_time rows only: track the first n frames of 20-degree-step chairs")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if args.frame_counts:
+        return time_per_frame_count(args.frame_counts, args.variants or ["hybrid", "frame_to_model"], args.out)
     variants = args.variants or (list(QUICK) if args.quick else list(VARIANTS))
 
     from vpdr.synth import SynthConfig, generate_sequence
@@ -202,6 +214,31 @@ def main(argv=None) -> None:
             rows += _in_fresh_process(run_fusion, spec)
             _write(args.out, rows)
     print(f"wrote {args.out} ({len(rows)} rows)", file=sys.stderr)
+
+
+def time_per_frame_count(counts: list[int], variants: list[str], out: Path) -> None:
+    """``tracking_time`` rows: one per frame count, method and frame size (see the module docstring)."""
+    from vpdr.synth import SynthConfig, generate_sequence
+
+    rows: list[dict] = []
+    n_max = max(counts)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="bench_rgbd_time_") as tmp:
+        for H, W in ((60, 80), (240, 320)):
+            root = Path(tmp) / f"chair_{H}x{W}"
+            arc = 20.0 * (n_max - 1)  # 20-degree steps: beyond what the trackers follow (<= 5-8)
+            cfg = SynthConfig(height=H, width=W, n_frames=(n_max, n_max), max_step_deg=0.0, arc_deg=(arc, arc))
+            meta = generate_sequence("chair", 0, root / "seq", root / "gt", cfg, seed=0)
+            for n in counts:
+                spec = {"name": f"synth_chair_0_{H}x{W}_step20", "kind": "synth", "path": str(root),
+                        "radius": meta["path_radius"], "first": n}
+                for v in variants:
+                    rows += _in_fresh_process(run_tracking, spec, v, "tracking_time")
+                    print(f"{spec['name']:28s} n={n:3d} {v:16s} " + " ".join(f"{k}={rows[-1][k]}" for k in (
+                        "seconds_total", "seconds_per_frame", "tracked_fraction", "status", "load_avg")),
+                        file=sys.stderr, flush=True)
+                    _write(out, rows)
+    print(f"wrote {out} ({len(rows)} rows)", file=sys.stderr)
 
 
 def _write(path: Path, rows: list[dict]) -> None:

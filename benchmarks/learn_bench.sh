@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The learning bench (config/learn.yaml): one DAG run per lever setting on the same synthetic data,
 # then benchmarks/bench_generalization.py collects one row per category and method.
-#   benchmarks/learn_bench.sh [RUNS_DIR] [OUT_CSV]     (from the repository root; ~3 h on 2 cores)
+#   benchmarks/learn_bench.sh [RUNS_DIR] [OUT_CSV]     (from the repository root; ~4 h on 2 cores)
 set -euo pipefail
 ROOT=$(pwd)
 RUNS=${1:-runs/learn}
@@ -57,3 +57,26 @@ echo "synth: {radius: [0.95, 2.3]}" > "$RUNS/far_videos.yaml"
 python_bench --workdir "$RUNS/far_videos" --setting far_videos --n-train 30 --metric 0
 .venv/bin/python benchmarks/bench_camera_gap.py --workdir "$RUNS/far_videos" --methods vpnet_supervised \
     --setting far_videos --out "${OUT%.csv}_camera_gap.csv" --append
+# 7. farther views of the training objects: object crops re-rendered from their depth as a camera
+#    moved back 1-2x along the ray to the object (train.dolly_probability), same data
+copy_data() { mkdir -p "$RUNS/$1/results"; cp -r "$RUNS/levers/resources" "$RUNS/$1/"
+              cp -r "$RUNS/levers/results/stores" "$RUNS/levers/results/oracle_clouds" "$RUNS/$1/results/"; }
+copy_data dolly
+echo "train: {dolly_probability: 0.5, dolly_range: [1.0, 2.0]}" > "$RUNS/dolly.yaml"
+"${SMK[@]}" "$ROOT/$RUNS/dolly.yaml" --directory "$RUNS/dolly" results/models/car/vpnet_supervised/model.pt
+python_bench --workdir "$RUNS/dolly" --setting dolly --n-train 30 --metric 0
+#    and VpDR-Net with it for 2000 steps (as step 3)
+copy_data dolly_2000_steps
+"${SMK[@]}" "$ROOT/$RUNS/dolly.yaml" "$ROOT/$RUNS/levers_2000_steps.yaml" --directory "$RUNS/dolly_2000_steps" \
+    results/models/car/vpdr/stage1.pt
+python_bench --workdir "$RUNS/dolly_2000_steps" --setting dolly_2000_steps
+# 8. the spread from the training seed alone: levers and dolly again with seed 1 (same data; mtime
+#    triggers, or the new seed would render the data again)
+echo "seed: 1" > "$RUNS/seed1.yaml"
+for s in levers dolly; do
+    copy_data "${s}_seed1"
+    extra=("$ROOT/$RUNS/seed1.yaml"); [ "$s" = dolly ] && extra+=("$ROOT/$RUNS/dolly.yaml")
+    "${SMK[@]}" --rerun-triggers mtime "${extra[@]}" --directory "$RUNS/${s}_seed1" \
+        results/models/car/vpnet_supervised/model.pt
+    python_bench --workdir "$RUNS/${s}_seed1" --setting "${s}_seed1" --n-train 30 --metric 0
+done

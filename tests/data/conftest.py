@@ -33,3 +33,10 @@ def object_stores(tmp_path_factory) -> dict:
     """{category: make_object_store(...)} for one car and one chair (~3 s)."""
     root = tmp_path_factory.mktemp("objects")
     return {c: make_object_store(root, c) for c in ("car", "chair")}
+
+
+@pytest.fixture(scope="session")
+def object_data(object_stores) -> tuple[list, list]:
+    """(stores, fused clouds) of the car and the chair, in the order PairBatches takes them."""
+    return ([object_stores[c]["store"] for c in ("car", "chair")],
+            [object_stores[c]["fused_cloud"] for c in ("car", "chair")])

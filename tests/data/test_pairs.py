@@ -60,20 +60,15 @@ def test_quality_gate_filters_stores(tmp_path, rng):
 CROP = dict(height=48, width=64, batch_size=6, object_crop=True)
 
 
-def _object_data(object_stores):
-    return ([object_stores[c]["store"] for c in ("car", "chair")],
-            [object_stores[c]["fused_cloud"] for c in ("car", "chair")])
-
-
-def test_object_crop_off_is_unchanged_by_clouds(object_stores):
-    stores, clouds = _object_data(object_stores)
+def test_object_crop_off_is_unchanged_by_clouds(object_data):
+    stores, clouds = object_data
     a = PairBatches(stores, DataConfig(height=12, width=16, batch_size=4), seed=1, n_steps=3)[2]
     b = PairBatches(stores, DataConfig(height=12, width=16, batch_size=4), seed=1, n_steps=3, clouds=clouds)[2]
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_object_crop_batches_are_reproducible_and_centred_on_the_object(object_stores):
-    stores, clouds = _object_data(object_stores)
+def test_object_crop_batches_are_reproducible_and_centred_on_the_object(object_data):
+    stores, clouds = object_data
     cfg = DataConfig(**CROP)
     ds = PairBatches(stores, cfg, seed=4, n_steps=10, clouds=clouds)
     b = ds[3]
@@ -101,14 +96,14 @@ def test_object_crop_batches_are_reproducible_and_centred_on_the_object(object_s
             assert np.all(np.abs(centre - 0.5) < 0.15), centre  # measured within 0.1
 
 
-def test_object_crop_depth_follows_the_crop(object_stores):
+def test_object_crop_depth_follows_the_crop(object_data, object_stores):
     """Object pixels of the crop (the true mask, cut by the same crop) back-project, with their depth,
     the crop's K and the frame's unchanged pose, onto the object's true surface."""
     from vpdr.data.crops import ObjectCloud, crop_frame, training_crop_box
     from vpdr.geometry import depth_to_points, invert_pose, transform_points
     from vpdr.reconstruct.fuse import read_ply
 
-    stores, clouds = _object_data(object_stores)
+    stores, clouds = object_data
     cfg = DataConfig(**CROP)
     ds = PairBatches(stores, cfg, seed=0, n_steps=1, clouds=clouds)
     obj = ObjectCloud.from_points(read_ply(object_stores["car"]["gt_cloud"]))
@@ -126,8 +121,8 @@ def test_object_crop_depth_follows_the_crop(object_stores):
         assert np.median(d) < 0.02 * obj.size and np.percentile(d, 95) < 0.04 * obj.size
 
 
-def test_background_replacement_keeps_the_object_bitwise(object_stores):
-    stores, clouds = _object_data(object_stores)
+def test_background_replacement_keeps_the_object_bitwise(object_data):
+    stores, clouds = object_data
     plain = PairBatches(stores, DataConfig(**CROP, background_flat=1e-9), seed=0, n_steps=1, clouds=clouds)
     for kind, kw in (("flat", dict(background_flat=1.0)), ("texture", dict(background_texture=1.0)),
                      ("other", dict(background_other=1.0))):
@@ -152,11 +147,11 @@ def test_background_replacement_keeps_the_object_bitwise(object_stores):
     assert (ds[0]["conf"] == 0).float().mean() > 0.2
 
 
-def test_object_mask_of_the_loader_matches_the_true_mask(object_stores):
+def test_object_mask_of_the_loader_matches_the_true_mask(object_data):
     """The mask the loader composites with, against the true mask cut by the same crop."""
     from vpdr.data.crops import crop_frame, training_crop_box
 
-    stores, clouds = _object_data(object_stores)
+    stores, clouds = object_data
     cfg = DataConfig(**CROP, background_texture=1.0)
     ds = PairBatches(stores, cfg, seed=0, n_steps=1, clouds=clouds)
     iou = []
@@ -171,8 +166,8 @@ def test_object_mask_of_the_loader_matches_the_true_mask(object_stores):
     assert np.median(iou) > 0.8, iou  # measured 0.87 (0.83-0.93) with the fused clouds
 
 
-def test_object_crop_needs_clouds_and_valid_settings(object_stores):
-    stores, clouds = _object_data(object_stores)
+def test_object_crop_needs_clouds_and_valid_settings(object_data):
+    stores, clouds = object_data
     with pytest.raises(ValueError, match="fused clouds"):
         PairBatches(stores, DataConfig(**CROP), seed=0, n_steps=1)
     with pytest.raises(ValueError, match="one per store"):
@@ -184,8 +179,8 @@ def test_object_crop_needs_clouds_and_valid_settings(object_stores):
         PairBatches(stores, DataConfig(**CROP, crop_margin=0.9), seed=0, n_steps=1, clouds=clouds)
 
 
-def test_object_crop_cache_stays_bounded(object_stores):
-    stores, clouds = _object_data(object_stores)
+def test_object_crop_cache_stays_bounded(object_data):
+    stores, clouds = object_data
     cfg = DataConfig(**{**CROP, "cache_mb": 1.0}, background_other=0.5)
     ds = PairBatches(stores, cfg, seed=0, n_steps=20, clouds=clouds)
     for step in range(8):

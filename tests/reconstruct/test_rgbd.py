@@ -130,6 +130,40 @@ def test_tracking_failure_is_stated_not_raised(chair):
         assert np.isfinite(res.R).all() and np.isfinite(res.T).all()
 
 
+@pytest.mark.parametrize("hw", [(240, 320), (236, 316), (60, 80)])
+def test_model_ray_cast_on_frames_not_a_multiple_of_8(chair, hw):
+    """Issue 16 item 4: Open3D's ray cast reads its 1/8-resolution range map at (x // 8, y // 8)
+    but sizes it floor(H / 8) x floor(W / 8), so frames not a multiple of 8 read past it (60x80
+    frames, 30x40 at working_scale 0.5: 4 frames tracked for > 15 minutes). Frame 0 fused, then
+    ray-cast from its own pose: the rendered depth is the frame's depth in every row and column
+    (a bottom-right crop keeps K; 30x40 frames are the full frames resized)."""
+    from vpdr.reconstruct.rgbd import DEVICE, _FrameToModel, _resize
+
+    H, W = hw
+    colors, depths, K = chair["colors"][:1, :H, :W], chair["depths"][:1, :H, :W], chair["K"]
+    if (H, W) == (60, 80):
+        colors, depths, K = _resize(chair["colors"][:1], chair["depths"][:1], K, 0.25)
+    cfg = RGBDConfig()
+    f2m = _FrameToModel(colors, depths, K, cfg, o3d.core.Device(DEVICE))
+    f2m.integrate(0, np.eye(4))
+    f2m.model.update_frame_pose(0, o3d.core.Tensor(np.eye(4)))
+    for _ in range(2):
+        f2m.model.synthesize_model_frame(f2m.ray, 1.0, cfg.depth_min, cfg.depth_max, cfg.trunc_voxel_multiplier,
+                                         False)
+    ray = f2m.ray.get_data_as_image("depth").as_tensor().numpy()[..., 0][:H, :W]
+    d = depths[0]
+    near = (d > cfg.depth_min) & (d < 2.0)  # the chair and the floor near it (sensor noise grows with depth)
+    both = near & (ray > 0)
+    assert both.sum() > 0.8 * near.sum()
+    # Measured (median |ray - depth|, metres): 240x320 0.015, its last 8 rows 0.012; 236x316 0.015 / 0.012;
+    # 60x80 0.035 / 0.030 (sensor noise, 1 cm voxels, coarse pixels). The rows past the range map
+    # are no worse than the frame.
+    err = np.abs(ray - d)
+    med_all, med_last = np.median(err[both]), np.median(err[H - 8:][both[H - 8:]])
+    assert med_all < 5 * cfg.voxel_size, med_all
+    assert both[H - 8:].sum() > 0.8 * near[H - 8:].sum() and med_last < 1.5 * med_all + 0.005, (med_last, med_all)
+
+
 def test_frame_without_depth_is_predicted(chair):
     colors, depths = chair["colors"][:10], chair["depths"][:10].copy()
     depths[5] = 0.0

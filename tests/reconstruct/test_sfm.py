@@ -270,6 +270,19 @@ def test_collapsed_camera_centres_are_failed_by_the_step_guard(tmp_path_factory)
     assert not bad.ok and "camera path jumps" in bad.reason and bad.step_ratio > 20.0 * 5, bad.step_ratio
 
 
+def _flip_frame(rec, name: str) -> None:
+    """Turn frame ``name`` 180 deg about its optical axis (centre kept), then COLMAP's filter."""
+    import pycolmap
+
+    iid = next(i for i, im in rec.images.items() if im.name == name)
+    img = rec.images[iid]
+    g = img.cam_from_world()
+    R = np.diag([-1.0, -1.0, 1.0]) @ g.rotation.matrix()
+    T = -R @ img.projection_center()
+    rec.frames[img.frame_id].set_cam_from_world(img.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R), T))
+    _filter_like_colmap(rec)
+
+
 @pytest.mark.slow
 def test_a_flipped_frame_is_a_break(tmp_path_factory):
     """One frame turned 180 deg about its optical axis (centre kept): COLMAP's filter drops its
@@ -277,20 +290,39 @@ def test_a_flipped_frame_is_a_break(tmp_path_factory):
     res, rec, db, sf, cams, _ = _car_model(tmp_path_factory)
     names = res.image_names
     k = len(names) // 2
-    iid = next(i for i, im in rec.images.items() if im.name == names[k])
-    img = rec.images[iid]
-    import pycolmap
-
-    g = img.cam_from_world()
-    R = np.diag([-1.0, -1.0, 1.0]) @ g.rotation.matrix()
-    T = -R @ img.projection_center()
-    rec.frames[img.frame_id].set_cam_from_world(img.camera_id, pycolmap.Rigid3d(pycolmap.Rotation3d(R), T))
-    _filter_like_colmap(rec)
+    _flip_frame(rec, names[k])
     bad = check_model(rec, db, names, SfMConfig(), source_frames=sf)
     err = _rotation_errors(bad, cams, sf)
     assert err.max() > 170.0 and np.median(err) < 1.0
     assert not bad.ok and names[k] in bad.weakest_link and bad.link_ratio < 0.05, (bad.reason, bad.link_ratio)
     assert "the model breaks between frames" in bad.reason
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ends", [("last",), ("first", "last")])
+def test_a_break_at_an_end_of_the_path_is_trimmed(tmp_path_factory, ends):
+    """Issue 16 item 2: a bad end frame (here flipped; the last, or the first and the last) breaks
+    the model at an end of the path: with ``trim_end_frames: 2`` those frames are cut and named,
+    and the rest is kept and right; with the trim off (the default) the sequence fails."""
+    res, rec, db, sf, cams, _ = _car_model(tmp_path_factory)
+    names = res.image_names
+    reg = [n for n, r in zip(names, res.registered, strict=True) if r]
+    bad = [reg[0]] * ("first" in ends) + [reg[-1]]
+    for n in bad:
+        _flip_frame(rec, n)
+    off = check_model(rec, db, names, SfMConfig(), source_frames=sf)
+    assert not off.ok and "the model breaks between frames" in off.reason
+    assert _rotation_errors(off, cams, sf).max() > 170.0  # the fault is real
+    kept = check_model(rec, db, names, SfMConfig(trim_end_frames=2), source_frames=sf)
+    assert kept.ok, kept.reason
+    assert kept.trimmed == bad and all(not kept.registered[names.index(n)] for n in bad)
+    assert kept.registered.sum() == res.registered.sum() - len(bad)
+    assert _rotation_errors(kept, cams, sf).max() < 1.0
+
+
+def test_trim_end_frames_is_checked(tmp_path):
+    with pytest.raises(ValueError, match="trim_end_frames"):
+        run_sfm(tmp_path, tmp_path / "sfm", None, SfMConfig(trim_end_frames=-1))
 
 
 def test_invalid_input_raises_value_error(tmp_path):

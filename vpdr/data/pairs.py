@@ -46,6 +46,7 @@ from vpdr.data.crops import (
     training_crop_box,
     whole_image_box,
 )
+from vpdr.data.dolly import dolly_crop
 from vpdr.geometry import crop_intrinsics, scale_intrinsics
 from vpdr.io import open_store
 from vpdr.io.store import is_url
@@ -79,6 +80,13 @@ class DataConfig:
     background_flat: float = 0.0  # probability of a flat random colour as the background
     mask_threshold: float = 0.03  # object mask: depth within this fraction of the cloud's size from the
     #   cloud (or inside its convex hull) is object, vpdr.data.crops.object_mask
+    dolly_probability: float = 0.0  # probability that an object crop is re-rendered from its depth as a
+    #   camera farther away along the ray to the object's centre would see it (vpdr.data.dolly; needs
+    #   object_crop)
+    dolly_range: tuple[float, float] = (1.0, 2.0)  # the distance factor, log-uniform in [lo, hi]
+
+    def __post_init__(self):
+        self.dolly_range = tuple(float(x) for x in self.dolly_range)
 
     @property
     def background(self) -> bool:
@@ -100,6 +108,13 @@ class DataConfig:
         probs = {k: getattr(self, k) for k in ("background_other", "background_texture", "background_flat")}
         if any(not 0 <= v <= 1 for v in probs.values()) or sum(probs.values()) > 1 + 1e-9:
             raise ValueError(f"background_*: probabilities in [0, 1] summing to <= 1 expected, got {probs}")
+        if not 0 <= self.dolly_probability <= 1:
+            raise ValueError(f"dolly_probability: expected [0, 1], got {self.dolly_probability}")
+        if len(self.dolly_range) != 2 or not 1.0 <= self.dolly_range[0] <= self.dolly_range[1]:
+            raise ValueError(f"dolly_range: expected [lo, hi] with 1 <= lo <= hi, got {list(self.dolly_range)}")
+        if self.dolly_probability > 0 and not self.object_crop:
+            raise ValueError("dolly_probability > 0 needs object_crop: true (the farther view is made of the "
+                             "object's crop)")
 
 
 def list_usable_stores(stores, quality_files=None, storage_options: dict | None = None) -> list:
@@ -226,7 +241,7 @@ class PairBatches(torch.utils.data.Dataset):
                 raise ValueError(f"clouds: expected one per store ({len(self.stores)}), got {len(clouds)}")
         self.clouds = None if clouds is None else [str(c) for c in clouds]
         self._open: OrderedDict = OrderedDict()  # store index -> (handle, cameras), bounded
-        self._objects: OrderedDict = OrderedDict()  # store index -> (boxes, ObjectCloud), bounded alike
+        self._objects: OrderedDict = OrderedDict()  # store index -> (boxes, ObjectCloud, centre), bounded alike
         self._cache: OrderedDict = OrderedDict()
         self._cache_bytes = 0
         # Frame counts and scale flags are read once (tiny); frames are read per batch.
@@ -278,7 +293,8 @@ class PairBatches(torch.utils.data.Dataset):
                             self.stores[i], int(lost.sum()), len(boxes))
                 boxes[lost] = whole_image_box(self.image_sizes[i])
             obj = ObjectCloud.from_points(points) if self.cfg.background else None
-            self._objects[i] = (boxes, obj)
+            # the object's centre (store world frame): the dolly moves cameras along the ray to it
+            self._objects[i] = (boxes, obj, np.median(points, axis=0))
             if len(self._objects) > OPEN_STORES:
                 self._objects.popitem(last=False)
         self._objects.move_to_end(i)
@@ -357,12 +373,14 @@ class PairBatches(torch.utils.data.Dataset):
 
         Args:
             rng: draws, in this order, the crop's scale and centre jitter (three uniforms, always
-                drawn with ``object_crop``) and the background (one uniform, then what the chosen
-                kind needs); None = the centred crop without jitter and no background replacement.
+                drawn with ``object_crop``), the background (one uniform, then what the chosen
+                kind needs) and the farther view (two uniforms when ``dolly_probability`` > 0); None =
+                the centred crop without jitter, no background replacement, no farther view.
 
         Returns:
             dict: ``image`` (h, w, 3) uint8, ``K`` (3, 3) float64, ``depth``, ``conf`` (h, w) float32,
-            ``R`` (3, 3), ``T`` (3,) float32 tensors; with background replacement also ``mask``
+            ``R`` (3, 3), ``T`` (3,) float32 tensors (T of the moved camera for a farther view:
+            :func:`vpdr.data.dolly.dolly_crop`); with background replacement also ``mask``
             (h, w) bool (the object) and ``background`` ((h, w, 3) uint8 put behind it, or None).
         """
         cfg = self.cfg
@@ -370,23 +388,45 @@ class PairBatches(torch.utils.data.Dataset):
             src = self._cached((i, f), lambda: self._reach(i, f))
             box = training_crop_box(src["box"], cfg.crop_margin, cfg.height / cfg.width, rng, cfg.crop_scale_jitter,
                                     cfg.crop_centre_jitter)
-            c = crop_frame(src["image_u8"], src["K_src"], box, (cfg.height, cfg.width), src["depth"], src["conf"],
-                           src.get("mask"))
-            out = {k: c[k] for k in ("image", "K", "depth", "conf")}
-            mask = c.get("mask")
         else:
             src = self._cached((i, f), lambda: self._resized(i, f))
+        bg = self._background(i, rng) if cfg.background and rng is not None else None
+        factor = self._dolly_factor(rng)  # None unless object_crop (DataConfig.validate)
+        if not cfg.object_crop:
             out = {"image": src["image_u8"], "K": src["K"].double().numpy(), "depth": src["depth"].numpy(),
                    "conf": src["conf"].numpy()}
             mask = src.get("mask")
+        else:
+            if factor is None:
+                c = crop_frame(src["image_u8"], src["K_src"], box, (cfg.height, cfg.width), src["depth"],
+                               src["conf"], src.get("mask"))
+            else:
+                cam = self.cameras(i)
+                centre = cam["R"][f] @ self._object(i)[2] + cam["T"][f]
+                c = dolly_crop(src["image_u8"], src["K_src"], box, (cfg.height, cfg.width), factor, centre,
+                               src["depth"], src["conf"], src.get("mask"))
+            out = {k: c[k] for k in ("image", "K", "depth", "conf")}
+            mask = c.get("mask")
         out["R"], out["T"] = src["R"], src["T"]
+        if factor is not None:
+            out["T"] = src["T"] + torch.from_numpy(c["dT"]).float()
         if cfg.background:
-            bg = None if rng is None else self._background(i, rng)
             if bg is not None:
                 out["image"] = composite(out["image"], mask, bg)
                 out["conf"] = np.where(mask, out["conf"], np.float32(0))
             out["mask"], out["background"] = mask, bg
         return out
+
+    def _dolly_factor(self, rng: np.random.Generator | None) -> float | None:
+        """The distance factor of a frame's farther view, or None (the plain crop). Two uniforms are
+        drawn whenever ``dolly_probability`` > 0, so later draws do not depend on the outcome."""
+        p = self.cfg.dolly_probability
+        if rng is None or p <= 0:
+            return None
+        u, v = rng.uniform(size=2)
+        lo, hi = self.cfg.dolly_range
+        factor = float(np.exp(np.log(lo) + v * (np.log(hi) - np.log(lo))))
+        return factor if u < p and factor > 1.0 else None
 
     def _background(self, i: int, rng: np.random.Generator) -> np.ndarray | None:
         """The background drawn for a frame of store ``i`` ((h, w, 3) uint8), or None (kept)."""

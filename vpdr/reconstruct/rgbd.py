@@ -52,6 +52,7 @@ log = logging.getLogger(__name__)
 
 METHODS = ("frame_to_model", "hybrid")
 DEVICE = "CPU:0"  # Open3D defaults some constructors to CUDA:0; the only device here is the CPU.
+_RAYCAST_DOWN = 8  # Open3D's VoxelBlockGrid.ray_cast range_map_down_factor (Model uses the default)
 
 
 @dataclass
@@ -136,9 +137,9 @@ class RGBDConfig:
     pose_graph_edge_prune: float = 0.25
     """Open3D's edge_prune_threshold: uncertain edges whose line process falls below it are dropped."""
     timeout_s: float = 3600.0
-    """Wall-clock limit of the tracking: when it runs out, the frames tracked so far are kept and
-    the sequence is reported "stopped" (a job must not hang on bad input: 16 frames at 60x80 with
-    20-degree steps ran > 24 CPU-minutes of failing registrations and fallbacks)."""
+    """Wall-clock limit of the tracking, checked between frames: when it runs out, the frames
+    tracked so far are kept and the sequence is reported "stopped" (a job must not run on for hours
+    on bad input)."""
     deterministic: bool = True
     """Run Open3D single-threaded while tracking (``open3d.utility.set_max_threads(1)``): its
     multi-threaded reductions change the poses by ~1e-4 from run to run (measured: max |dR| 7e-5 on
@@ -339,17 +340,28 @@ class _FrameToModel:
         self.cfg, self.dev = cfg, dev
         self.colors, self.depths = colors, depths
         H, W = depths.shape[1:]
+        # Open3D's VoxelBlockGrid ray cast (Model.synthesize_model_frame) bounds each ray by a
+        # range map at 1/8 resolution, floor(H/8) x floor(W/8) cells, but reads cell (y//8, x//8)
+        # for every pixel: when H or W is not a multiple of 8 (60x80 frames: 60) the last rows or
+        # columns read past the map, and rays marched through those garbage ranges ran for minutes
+        # or never ended. So the frames are padded at the bottom / right to multiples of 8 (depth 0
+        # = no measurement: neither fused nor matched; K unchanged); the buffers are sized once.
+        self.H, self.W = H, W
+        Hp, Wp = -(-H // _RAYCAST_DOWN) * _RAYCAST_DOWN, -(-W // _RAYCAST_DOWN) * _RAYCAST_DOWN
+        self._color_buf = np.zeros((Hp, Wp, 3), np.uint8)
+        self._depth_buf = np.zeros((Hp, Wp), np.float32)
         # VoxelBlockGrid integration and ray casting put pixel centres at +0.5.
         intr = o3c.Tensor(opencv_to_colmap_intrinsics(K), o3c.float64, dev)
         self.model = o3d.t.pipelines.slam.Model(cfg.voxel_size, 16, cfg.block_count,
                                                 o3c.Tensor(np.eye(4)), dev)
-        self.input = o3d.t.pipelines.slam.Frame(H, W, intr, dev)
-        self.ray = o3d.t.pipelines.slam.Frame(H, W, intr, dev)
+        self.input = o3d.t.pipelines.slam.Frame(Hp, Wp, intr, dev)
+        self.ray = o3d.t.pipelines.slam.Frame(Hp, Wp, intr, dev)
         self.criteria = _criteria(cfg.f2m_iterations)
-        self.has_model = False
 
     def _set_input(self, i):
-        c, d = _o3d_images(self.colors[i], self.depths[i], self.dev)
+        self._color_buf[:self.H, :self.W] = self.colors[i]
+        self._depth_buf[:self.H, :self.W] = self.depths[i]
+        c, d = _o3d_images(self._color_buf, self._depth_buf, self.dev)
         self.input.set_data_from_image("depth", d)
         self.input.set_data_from_image("color", c)
 

@@ -116,6 +116,14 @@ class SfMConfig:
     # wrong ones through the quality gate's registered fraction (11/12 frames 40 deg wrong, 11/13
     # 7 deg): a run without a weak link is not necessarily right.
     split_at_breaks: bool = False
+    # A break within this many registered frames of either end of the path trims the frames beyond
+    # it (unregistered, named in ``SfMResult.trimmed``) instead of failing the sequence; a break
+    # further in still fails it (or is cut with split_at_breaks). 0 = off, the default: on the 16
+    # weakly textured cars (bench_sfm_checks.py --trim-end-frames 2, 2026-12-20) 2 trimmed 1-2
+    # frames of 4 models: 2 good ones kept (1.4 and 0.6 deg median), but 2 wrong ones passed the
+    # gate (40 deg, 11/12 frames; 7 deg, 11/13): an end frame's break is as often a sign of a wrong
+    # model as a bad frame.
+    trim_end_frames: int = 0
 
 
 @dataclass
@@ -144,8 +152,10 @@ class SfMResult:
         link_ratio: min of link_shared / link_inliers over the pairs with at least
             ``min_num_inliers`` verified matches (NaN when there is none); weakest_link: the image
             names of that pair.
-        breaks: image-name pairs where the model broke and was cut (``split_at_breaks``); the
-            frames outside the kept run are unregistered (the link arrays cover the kept run).
+        breaks: image-name pairs where the model broke and was cut (``split_at_breaks``, or a
+            break near an end: ``trim_end_frames``); the frames outside the kept run are
+            unregistered (the link arrays cover the kept run).
+        trimmed: image names of the frames cut off an end of the path (``trim_end_frames``).
         status: "ok" or "failed"; reason: why it failed ("" when ok).
         timings: seconds of "extraction", "matching", "mapping" (child process wall clock).
         log: COLMAP's log text.
@@ -180,6 +190,7 @@ class SfMResult:
     link_ratio: float = float("nan")
     weakest_link: tuple[str, str] = ("", "")
     breaks: list = field(default_factory=list)
+    trimmed: list = field(default_factory=list)
 
     @property
     def registered_fraction(self) -> float:
@@ -201,6 +212,8 @@ def _check_config(cfg: SfMConfig) -> None:
         raise ValueError(f"SfMConfig.threads: expected >= 1, got {cfg.threads}")
     if cfg.overlap < 1:
         raise ValueError(f"SfMConfig.overlap: expected >= 1, got {cfg.overlap}")
+    if cfg.trim_end_frames < 0:
+        raise ValueError(f"SfMConfig.trim_end_frames: expected >= 0 (0 = off), got {cfg.trim_end_frames}")
 
 
 def sequential_pairs(n: int, overlap: int, quadratic: bool, loop_closure: bool, loop_overlap: int):
@@ -492,21 +505,25 @@ def _checked_result(names, d: dict, info: dict, cfg: SfMConfig, source_frames, l
         "registered": d["registered"].astype(bool),
         "R": d["R"], "T": d["T"],
     }
-    breaks = []
-    if cfg.split_at_breaks and len(d["link_shared"]) and not info.get("error"):
+    breaks, trimmed = [], []
+    if (cfg.split_at_breaks or cfg.trim_end_frames > 0) and len(d["link_shared"]) and not info.get("error"):
         a, b, brk = longest_unbroken_run(d["link_shared"], d["link_inliers"], cfg.min_num_inliers,
                                          cfg.min_link_ratio)
-        if len(brk):
+        n_reg = len(d["link_shared"]) + 1
+        at_ends = a <= cfg.trim_end_frames and n_reg - b <= cfg.trim_end_frames
+        if len(brk) and (cfg.split_at_breaks or at_ends):
             idx = np.flatnonzero(res["registered"])
             breaks = [(names[idx[j]], names[idx[j + 1]]) for j in brk]
             drop = np.concatenate([idx[:a], idx[b:]])
+            if at_ends:
+                trimmed = [names[i] for i in drop]
             res["registered"][drop] = False
             res["R"][drop], res["T"][drop] = np.nan, np.nan
             d["n_points3D"][drop] = 0
             d["link_shared"], d["link_inliers"] = d["link_shared"][a:b - 1], d["link_inliers"][a:b - 1]
-            log.warning("SfM on %s: the model breaks between %s; kept the %d frames %s..%s of %d registered",
+            log.warning("SfM on %s: the model breaks between %s; kept the %d frames %s..%s of %d registered%s",
                         where, ", ".join(f"{x} and {y}" for x, y in breaks), b - a, names[idx[a]],
-                        names[idx[b - 1]], len(idx))
+                        names[idx[b - 1]], len(idx), f" (trimmed {', '.join(trimmed)})" if trimmed else "")
     res["step_ratio"] = _step_ratio(res["R"], res["T"], res["registered"], source_frames)
     k_reg = int(res["registered"].sum())
     res["points_per_image"] = float(d["n_points3D"][res["registered"]].mean()) if k_reg else 0.0
@@ -525,7 +542,7 @@ def _checked_result(names, d: dict, info: dict, cfg: SfMConfig, source_frames, l
         status="failed" if reason else "ok", reason=reason, timings=dict(info["timings"]), log=log_text,
         model_dir=info.get("model_dir", ""), link_shared=d["link_shared"].astype(np.int64),
         link_inliers=d["link_inliers"].astype(np.int64), link_ratio=res["link_ratio"],
-        weakest_link=res["weakest_link"], breaks=breaks,
+        weakest_link=res["weakest_link"], breaks=breaks, trimmed=trimmed,
     )
     if reason:
         log.warning("SfM on %s: %s", where, reason)

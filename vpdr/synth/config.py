@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+CAPTURES = ("walkaround", "turntable")  # values of SynthConfig.capture
+
 
 @dataclass
 class SynthConfig:
@@ -24,6 +26,9 @@ class SynthConfig:
     #   below this (measured: hybrid RGBD odometry on chairs drifts 0.13-0.23 deg at 5 deg steps and
     #   loses track at some 7-8 deg steps; SfM on cars is fine with 0 = off)
     fps: float = 10.0  # frame rate written into video.mp4
+    capture: str = "walkaround"  # "walkaround": a hand-held camera circles the static object;
+    #   "turntable": a fixed camera (tripod) films the object turning about the vertical axis through
+    #   its centre in a static room (n_frames and max_step_deg then count the object's turn)
 
     # --- hand-held walk-around path (around the object's centre) ------------------------------
     arc_deg: tuple[float, float] = (270.0, 360.0)  # azimuth covered by the path (360 = full circle)
@@ -35,6 +40,10 @@ class SynthConfig:
     target_jitter: float = 0.03  # look-at target noise, std in object sizes
     roll_jitter_deg: float = 2.0  # roll about the optical axis, std
     jitter_frames: float = 3.0  # smoothness of the jitter: Gaussian correlation length in frames (0 = iid)
+
+    # --- turntable (capture = "turntable"; camera on a tripod at elevation_deg / radius, no jitter) ---
+    turntable_arc_deg: tuple[float, float] = (360.0, 360.0)  # turn of the object over the sequence
+    #   (360 = full turn), in equal steps and a random direction
 
     # --- scene --------------------------------------------------------------------------------
     backdrop: bool = True  # four textured walls around the scene (else sky beyond the floor)
@@ -83,6 +92,8 @@ class SynthConfig:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field whose value is out of range."""
+        if self.capture not in CAPTURES:
+            raise ValueError(f"synth.capture: expected one of {CAPTURES}, got {self.capture!r}")
         for name in (
             "height",
             "width",
@@ -106,10 +117,13 @@ class SynthConfig:
             raise ValueError(f"synth.fov_deg: expected (0, 170), got {self.fov_deg}")
         if not 0.0 < self.arc_deg[1] <= 360.0:
             raise ValueError(f"synth.arc_deg: expected within (0, 360], got {self.arc_deg}")
-        if self.elevation_deg[0] - self.elevation_wobble_deg <= 0.0 or self.elevation_deg[1] >= 85.0:
+        if not 0.0 < self.turntable_arc_deg[0] <= self.turntable_arc_deg[1] <= 360.0:
+            raise ValueError(f"synth.turntable_arc_deg: expected within (0, 360], got {self.turntable_arc_deg}")
+        wobble = self.elevation_wobble_deg if self.capture == "walkaround" else 0.0  # a tripod does not wobble
+        if self.elevation_deg[0] - wobble <= 0.0 or self.elevation_deg[1] >= 85.0:
             raise ValueError(
                 "synth.elevation_deg: the camera must stay above the object centre's "
-                f"horizon and below 85 deg, got {self.elevation_deg} +- {self.elevation_wobble_deg}"
+                f"horizon and below 85 deg, got {self.elevation_deg} +- {wobble}"
             )
         for name in (
             "max_step_deg",

@@ -1,4 +1,4 @@
-"""Synthetic walk-around sequences with full ground truth (the FreiburgCars / LDOS stand-in).
+"""Synthetic walk-around and turntable sequences with full ground truth (the FreiburgCars / LDOS stand-in).
 
 Writes the input sequence folder and, apart from it, the ground-truth folder, in the layout of
 :mod:`vpdr.io.sequence` (users' real captures use the same input layout).
@@ -23,7 +23,7 @@ from tqdm import tqdm
 from vpdr.geometry.camera import intrinsics_matrix
 from vpdr.io import sequence as seqio
 from vpdr.synth.config import SynthConfig
-from vpdr.synth.path import walkaround
+from vpdr.synth.path import turntable, walkaround
 from vpdr.synth.scene import build_scene
 from vpdr.synth.sensor import sensor_depth
 from vpdr.synth.shapes import CATEGORIES, Instance, make_instance, sample_surface_points
@@ -34,7 +34,7 @@ CANONICAL_FRAME = (
     "x forward, y left, z up; origin at the base centre (bounding-box centre in x, y; "
     "floor contact z = 0); metres"
 )
-_SPLITS = {"train": 0, "test": 1, "test_view": 2}
+_SPLITS = {"train": 0, "test": 1, "test_view": 2, "validation_view": 3}
 _STREAMS = {"shape": 0, "scene": 1, "path": 2, "render": 3, "depth": 4, "points": 5, "view": 6}
 
 
@@ -132,12 +132,20 @@ def write_video(path: Path, frames: list[np.ndarray], fps: float) -> int:
 
 
 def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConfig, seed: int) -> dict:
-    """Render one walk-around sequence of a new instance and write inputs and ground truth.
+    """Render one sequence of a new instance and write inputs and ground truth.
 
     Inputs (``seq_dir``): ``video.mp4``, ``rgb/%06d.png``, ``depth/%06d.png`` (uint16 mm, sensor
     noise and holes), ``intrinsics.json``. Ground truth (``gt_dir``): ``cameras.npz`` (K, R, T
     world-to-camera in the canonical frame, metres), ``frames.npz`` (clean z-depth, object mask),
     ``mesh.ply``, ``points.ply``, ``meta.json``. Both folders are replaced atomically.
+
+    ``cfg.capture`` picks the capture: ``walkaround`` (a hand-held camera circles the static object,
+    :func:`~vpdr.synth.path.walkaround`) or ``turntable`` (a fixed camera, the object turning about
+    the vertical axis through its centre, :func:`~vpdr.synth.path.turntable`). Either way the
+    cameras are relative to the object's canonical frame (what SfM on object-only masks recovers);
+    for a turntable ``meta.json``'s ``turntable`` entry also holds the turn angles and the fixed
+    camera in the room (the canonical frame of frame 0), from which the static room-relative poses
+    follow.
 
     Args:
         category: ``car`` or ``chair``.
@@ -151,7 +159,9 @@ def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConf
     check_category(category)
     cfg.validate()
     inst = make_instance_for(category, "train", index, seed)
-    path = walkaround(make_rng(seed, category, "train", index, "path"), cfg, inst.centre, inst.size)
+    capture = walkaround if cfg.capture == "walkaround" else turntable
+    path = capture(make_rng(seed, category, "train", index, "path"), cfg, inst.centre, inst.size)
+    moving = cfg.capture == "turntable"  # the object moves, the camera stays
     scene = build_scene(
         inst,
         cfg,
@@ -165,9 +175,10 @@ def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConf
     rng_depth = make_rng(seed, category, "train", index, "depth")
     seq_dir, gt_dir = Path(seq_dir), Path(gt_dir)
     log.info(
-        "%s %d: %d frames %dx%d, size %.2f m, radius %.2f m",
+        "%s %d (%s): %d frames %dx%d, size %.2f m, radius %.2f m",
         category,
         index,
+        cfg.capture,
         N,
         W,
         H,
@@ -182,7 +193,11 @@ def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConf
         (sdir / seqio.DEPTH_DIR).mkdir()
         frames = []
         for i in tqdm(range(N), desc=f"{category} {index}", disable=not sys.stderr.isatty()):
-            out = scene.render(K, path["R"][i], path["T"][i], H, W, rng_render, cfg.rgb_noise_std)
+            if moving:
+                scene.set_object_pose(path["object_R"][i], path["object_t"][i])
+                out = scene.render(K, path["room_R"], path["room_T"], H, W, rng_render, cfg.rgb_noise_std)
+            else:
+                out = scene.render(K, path["R"][i], path["T"][i], H, W, rng_render, cfg.rgb_noise_std)
             noisy = sensor_depth(out["depth"], out["cos_incidence"], rng_depth, cfg)
             seqio.write_rgb(sdir / seqio.RGB_DIR / seqio.frame_name(i), out["rgb"])
             seqio.write_depth_png(sdir / seqio.DEPTH_DIR / seqio.frame_name(i), noisy)
@@ -202,6 +217,7 @@ def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConf
             "index": int(index),
             "seed": int(seed),
             "n_frames": int(N),
+            "capture": cfg.capture,
             "height": H,
             "width": W,
             "path": {
@@ -214,6 +230,20 @@ def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConf
             "depth_valid_fraction_mean": float(np.mean(valid_frac)),
             "config": _cfg_dict(cfg),
         }
+        if moving:
+            meta["turntable"] = {
+                "turn_deg": path["turn_deg"].tolist(),
+                "turn_direction": path["turn_direction"],
+                "axis": "room z through the object's bounding-box centre",
+                "centre": inst.centre.tolist(),
+                "object_pose": "p_room = Rz(turn_deg) (p - centre) + centre, p canonical",
+                "camera_R": path["room_R"].tolist(),
+                "camera_T": path["room_T"].tolist(),
+                "camera_centre": path["room_eye"].tolist(),
+                "camera_pose": "room-to-camera p_cam = camera_R p_room + camera_T (OpenCV axes, metres); "
+                "cameras.npz has R = camera_R Rz, T = camera_R (centre - Rz centre) + camera_T",
+                "room_frame": "the canonical frame of frame 0 (turn_deg[0] = 0)",
+            }
         (gdir / seqio.META).write_text(json.dumps(meta, indent=2) + "\n")
     return meta
 

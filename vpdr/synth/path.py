@@ -1,4 +1,4 @@
-"""Hand-held walk-around camera paths."""
+"""Camera paths: hand-held walk-arounds and a fixed camera filming a turntable."""
 
 from __future__ import annotations
 
@@ -78,4 +78,78 @@ def walkaround(rng: np.random.Generator, cfg: SynthConfig, target: np.ndarray, s
         "direction": direction,
         "radius_mean": r0,
         "elevation_mean_deg": el_mid,
+    }
+
+
+def rot_z(theta: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations by ``theta`` (N,) radians about +z (counter-clockwise seen from above)."""
+    c, s = np.cos(theta), np.sin(theta)
+    R = np.zeros((len(theta), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
+def turntable(rng: np.random.Generator, cfg: SynthConfig, target: np.ndarray, size: float) -> dict:
+    """A camera on a tripod looking at ``target`` while the object turns about the vertical axis
+    through ``target`` in equal steps (frame 0 unturned, so the room frame is the object's canonical
+    frame at frame 0).
+
+    The object's pose at frame i (canonical to room) is ``p_room = Rz(theta_i) (p - c) + c`` with
+    ``c = target``; the camera pose relative to the object is then ``g_i = g_cam o M_i``:
+    ``R_i = R_cam Rz(theta_i)``, ``T_i = R_cam (c - Rz(theta_i) c) + T_cam``. Seen from the object,
+    the camera circles it at a constant elevation and distance, against the turn.
+
+    Args:
+        target: (3,) the object's bounding-box centre (look-at point and a point of the turn axis), metres.
+        size: object size (bounding-box diagonal), metres; the radius is in these units.
+
+    Returns:
+        dict with ``R`` (N, 3, 3), ``T`` (N, 3) world-to-camera relative to the object's canonical
+        frame (OpenCV axes), ``eye`` (N, 3) camera centres in that frame, ``azimuth_deg``,
+        ``elevation_deg``, ``radius`` (N,) seen from the object; ``turn_deg`` (N,) the object's turn
+        angles theta_i, ``object_R`` (N, 3, 3), ``object_t`` (N, 3) its poses in the room
+        (``p_room = object_R p + object_t``); ``room_R`` (3, 3), ``room_T`` (3,), ``room_eye`` (3,)
+        the fixed camera in the room; the scalar settings as :func:`walkaround`'s (``direction`` is
+        that of the camera's azimuth about the object, against ``turn_direction``).
+    """
+    n = int(rng.integers(cfg.n_frames[0], cfg.n_frames[1] + 1))
+    arc = float(rng.uniform(*cfg.turntable_arc_deg))
+    full = arc >= 360.0 - 1e-9
+    if cfg.max_step_deg > 0:  # the object's turn between frames is the camera's azimuth step seen from it
+        n = max(n, int(np.ceil(arc / cfg.max_step_deg)) + (0 if full else 1))
+    az0 = float(rng.uniform(0.0, 360.0))  # camera azimuth in the room
+    turn_dir = int(rng.choice([-1, 1]))
+    el = float(rng.uniform(*cfg.elevation_deg))
+    r0 = float(rng.uniform(*cfg.radius)) * size
+    t = np.arange(n) / (n if full else n - 1)  # a full turn must not repeat its first view
+    theta = np.deg2rad(turn_dir * arc * t)
+    target = np.asarray(target, np.float64)
+    a, e = np.deg2rad(az0), np.deg2rad(el)
+    room_eye = target + r0 * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    R_cam, T_cam = look_at(room_eye, target)
+    Rz = rot_z(theta)
+    object_t = target - Rz @ target  # p_room = Rz (p - c) + c
+    R = R_cam @ Rz
+    T = object_t @ R_cam.T + T_cam
+    eye = (room_eye - object_t)[:, None, :] @ Rz  # rows: Rz^T (eye - t), the camera seen from the object
+    return {
+        "R": R,
+        "T": T,
+        "eye": eye[:, 0],
+        "azimuth_deg": az0 - np.rad2deg(theta),
+        "elevation_deg": np.full(n, el),
+        "radius": np.full(n, r0),
+        "turn_deg": np.rad2deg(theta),
+        "object_R": Rz,
+        "object_t": object_t,
+        "room_R": R_cam,
+        "room_T": T_cam,
+        "room_eye": room_eye,
+        "n_frames": n,
+        "arc_deg": arc,
+        "start_azimuth_deg": az0,
+        "direction": -turn_dir,
+        "turn_direction": turn_dir,
+        "radius_mean": r0,
+        "elevation_mean_deg": el,
     }

@@ -5,6 +5,9 @@ OpenCV-convention K (pixel centres at integer coordinates) with direction ``R^T 
 its camera-frame z component is 1, so the ray parameter at the hit *is* the z-depth.
 Shading is Lambertian (one sun, optional cast shadows) plus ambient; colours come from solid
 textures evaluated at the hit points, so they are view-independent (like a matte real object).
+The object may be moved in the room (a turntable, :meth:`Scene.set_object_pose`): its texture is
+evaluated at the hit points mapped back into its canonical frame, so it moves with the object,
+while the sun stays fixed in the room.
 """
 
 from __future__ import annotations
@@ -47,12 +50,14 @@ def _quad(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class Scene:
-    """A static scene to render from many cameras.
+    """A scene to render from many cameras (static, or with the object moved between renders).
 
     Attributes:
         instance: the object (geometry id ``OBJECT_ID``).
         sun: (3,) unit vector towards the sun (world).
         info: what was placed (for meta.json).
+        object_pose: None (the object in its canonical pose) or ``(R (3, 3), t (3,))`` with
+            ``p_world = R p + t`` for canonical points ``p``.
     """
 
     def __init__(self, instance: Instance, sun: np.ndarray, ambient: float, shadows: bool):
@@ -63,13 +68,36 @@ class Scene:
         self.rc = o3d.t.geometry.RaycastingScene(device=_DEV)
         self.surfaces: list[Surface] = []
         self.info: dict = {"clutter": [], "walls": 0}
+        self.object_pose: tuple[np.ndarray, np.ndarray] | None = None
+        self._geometry: list[tuple[np.ndarray, np.ndarray]] = []  # (vertices, triangles), to rebuild rc
 
     def add(self, kind: str, vertices, triangles, texture, triangle_part=None) -> int:
         gid = int(self.rc.add_triangles(_tensor_mesh(vertices, triangles)))
         if gid != len(self.surfaces):
             raise RuntimeError(f"unexpected geometry id {gid}")
         self.surfaces.append(Surface(kind, texture, triangle_part))
+        self._geometry.append((np.asarray(vertices, np.float64), np.asarray(triangles)))
         return gid
+
+    def set_object_pose(self, R: np.ndarray, t: np.ndarray) -> None:
+        """Place the object at ``p_world = R p + t`` (canonical ``p``); the rest stays put.
+
+        Open3D's ray-casting scene cannot move a geometry, so it is rebuilt with the same geometry
+        ids (about 1 ms with the default room, see ``generate_sequence``'s turntable mode).
+
+        Args:
+            R: (3, 3) rotation; t: (3,) translation, metres.
+        """
+        R, t = np.asarray(R, np.float64), np.asarray(t, np.float64)
+        if R.shape != (3, 3) or t.shape != (3,):
+            raise ValueError(f"R, t: expected (3, 3), (3,), got {R.shape}, {t.shape}")
+        rc = o3d.t.geometry.RaycastingScene(device=_DEV)
+        for k, (V, F) in enumerate(self._geometry):
+            gid = int(rc.add_triangles(_tensor_mesh(V @ R.T + t if k == OBJECT_ID else V, F)))
+            if gid != k:
+                raise RuntimeError(f"unexpected geometry id {gid}")
+        self.rc = rc
+        self.object_pose = (R, t)
 
     def rays(self, K: np.ndarray, R: np.ndarray, T: np.ndarray, height: int, width: int):
         """Ray origins (3,) and directions (H, W, 3) with unit camera-frame z (OpenCV pixel centres)."""
@@ -123,7 +151,10 @@ class Scene:
             m = g == k
             if m.any():
                 part = s.triangle_part[pid[idx][m]] if s.triangle_part is not None else None
-                albedo[m] = s.texture(P[m], part)
+                Pk = P[m]
+                if k == OBJECT_ID and self.object_pose is not None:  # the texture moves with the object
+                    Pk = (Pk - self.object_pose[1]) @ self.object_pose[0]  # rows: R^T (p - t)
+                albedo[m] = s.texture(Pk, part)
 
         lam = np.clip(nh @ self.sun, 0.0, None)
         if self.shadows:

@@ -111,7 +111,8 @@ def _distance_for_crop_focal(inst, K, az, el, roll, target, f_crop, cfg: SynthCo
     return dist, *_view_pose(target, dist, az, el, roll)
 
 
-def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_images: int) -> None:
+def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_images: int,
+                     validation_instances: list[int] | None = None) -> None:
     """Render ``n_images`` cropped single images of ``cfg.test_instances`` unseen instances.
 
     Args:
@@ -120,14 +121,29 @@ def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_imag
         cfg: generator settings (``test_*`` fields).
         seed: global seed; instances are disjoint from :func:`generate_sequence`'s.
         n_images: number of images (instances are used round-robin).
+        validation_instances: instead of the test instances, the *training-split* instances of
+            these sequence indices (e.g. the held-out sequences'), from views of their own streams:
+            a validation set made the way the test set is, to choose settings without the test
+            instances (ids ``val<index>``).
     """
     check_category(category)
     cfg.validate()
     if n_images < 0:
         raise ValueError(f"n_images: must be >= 0, got {n_images}")
-    n_inst = min(cfg.test_instances, max(n_images, 1))
-    instances = [make_instance_for(category, "test", i, seed) for i in range(n_inst)]
-    ids = [f"test{i:03d}" for i in range(n_inst)]
+    if validation_instances is not None:
+        if not validation_instances:
+            raise ValueError("validation_instances: expected at least one sequence index")
+        instances = [make_instance_for(category, "train", int(i), seed) for i in validation_instances]
+        ids = [f"val{int(i):03d}" for i in validation_instances]
+        splits = [("train", int(i)) for i in validation_instances]
+        view_split = "validation_view"
+    else:
+        n_inst = min(cfg.test_instances, max(n_images, 1))
+        instances = [make_instance_for(category, "test", i, seed) for i in range(n_inst)]
+        ids = [f"test{i:03d}" for i in range(n_inst)]
+        splits = [("test", i) for i in range(n_inst)]
+        view_split = "test_view"
+    n_inst = len(instances)
     K_std = standard_intrinsics(cfg)
     Hr, Wr = cfg.test_render_height, cfg.test_render_width
     records = []
@@ -137,11 +153,11 @@ def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_imag
         for i, inst in enumerate(instances):
             d = tmp / "instances" / ids[i]
             d.mkdir(parents=True)
-            write_instance_geometry(inst, d, cfg.gt_points, make_rng(seed, category, "test", i, "points"))
+            write_instance_geometry(inst, d, cfg.gt_points, make_rng(seed, category, *splits[i], "points"))
         for j in tqdm(range(n_images), desc=f"{category} test set", disable=not sys.stderr.isatty()):
             k = j % n_inst
             inst = instances[k]
-            rng = make_rng(seed, category, "test_view", j, "view")
+            rng = make_rng(seed, category, view_split, j, "view")
             for _attempt in range(100):
                 az = rng.uniform(0.0, 360.0)
                 el = rng.uniform(*cfg.test_elevation_deg)

@@ -73,6 +73,10 @@ class TrainConfig:
     background_texture: float = 0.0  # probability of a random texture as the background
     background_flat: float = 0.0  # probability of a flat random colour as the background
     mask_threshold: float = 0.03  # object mask: depth within this fraction of the cloud's size from it
+    dolly_probability: float = 0.0  # probability that an object crop is re-rendered from its depth as a
+    #   camera farther away along the ray to the object's centre sees it, focal scaled to keep the
+    #   object's size (photos are often taken from farther than walk-around videos; needs object_crop)
+    dolly_range: tuple[float, float] = (1.0, 2.0)  # that distance factor, log-uniform in [lo, hi]
     # --- stage 2 ---
     gt_points: int = 2048  # GT cloud points per training sample in l_pcl
     optimizer_stage2: str | None = "adam"  # stage-2 optimizer (None = ``optimizer``)
@@ -86,6 +90,7 @@ class TrainConfig:
     #   of each training sequence is logged and saved in the checkpoint (0 = off)
 
     def __post_init__(self):
+        self.dolly_range = tuple(self.dolly_range)
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"train.optimizer: expected one of {OPTIMIZERS}, got {self.optimizer!r}")
         if self.optimizer_stage2 is not None and self.optimizer_stage2 not in OPTIMIZERS:

@@ -48,7 +48,7 @@ def sequence_name(store) -> str:
 
 
 VIEW_FIELDS = ("object_crop", "crop_margin", "crop_scale_jitter", "crop_centre_jitter", "background_other",
-               "background_texture", "background_flat", "mask_threshold")
+               "background_texture", "background_flat", "mask_threshold", "dolly_probability", "dolly_range")
 """TrainConfig fields that are DataConfig's (how training frames become views), same names."""
 
 

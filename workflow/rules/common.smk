@@ -217,7 +217,7 @@ def store_path(category, sequence):
 # train: keys that say how training frames become network inputs (vpdr.train.stage1.VIEW_FIELDS,
 # repeated here so that building the DAG does not import torch); the baselines train on these views.
 VIEW_KEYS = ("object_crop", "crop_margin", "crop_scale_jitter", "crop_centre_jitter", "background_other",
-             "background_texture", "background_flat", "mask_threshold")
+             "background_texture", "background_flat", "mask_threshold", "dolly_probability", "dolly_range")
 
 
 def training_views():

@@ -565,6 +565,16 @@ $defs:
           2 wrong ones through the quality gate''s registered fraction (11/12 frames 40 deg wrong, 11/13
           7 deg): a run without a weak link is not necessarily right.'
         default: false
+      trim_end_frames:
+        type: integer
+        description: 'A break within this many registered frames of either end of the path trims the frames
+          beyond it (unregistered, named in ``SfMResult.trimmed``) instead of failing the sequence; a
+          break further in still fails it (or is cut with split_at_breaks). 0 = off, the default: on the
+          16 weakly textured cars (bench_sfm_checks.py --trim-end-frames 2, 2026-12-20) 2 trimmed 1-2
+          frames of 4 models: 2 good ones kept (1.4 and 0.6 deg median), but 2 wrong ones passed the gate
+          (40 deg, 11/12 frames; 7 deg, 11/13): an end frame''s break is as often a sign of a wrong model
+          as a bad frame.'
+        default: 0
   dense:
     type: object
     additionalProperties: false
@@ -819,9 +829,9 @@ $defs:
         default: 0.25
       timeout_s:
         type: number
-        description: 'Wall-clock limit of the tracking: when it runs out, the frames tracked so far are
-          kept and the sequence is reported "stopped" (a job must not hang on bad input: 16 frames at
-          60x80 with 20-degree steps ran > 24 CPU-minutes of failing registrations and fallbacks).'
+        description: 'Wall-clock limit of the tracking, checked between frames: when it runs out, the
+          frames tracked so far are kept and the sequence is reported "stopped" (a job must not run on
+          for hours on bad input).'
         default: 3600.0
       deterministic:
         type: boolean
@@ -1284,6 +1294,18 @@ $defs:
         type: number
         description: 'object mask: depth within this fraction of the cloud''s size from it'
         default: 0.03
+      dolly_probability:
+        type: number
+        description: probability that an object crop is re-rendered from its depth as a camera farther
+          away along the ray to the object's centre sees it, focal scaled to keep the object's size (photos
+          are often taken from farther than walk-around videos; needs object_crop)
+        default: 0.0
+      dolly_range:
+        type: array
+        description: that distance factor, log-uniform in [lo, hi]
+        default:
+        - 1.0
+        - 2.0
       gt_points:
         type: integer
         description: GT cloud points per training sample in l_pcl

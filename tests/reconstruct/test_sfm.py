@@ -359,13 +359,15 @@ def test_textureless_sequence_fails_with_a_reason(tmp_path, kind):
     log_path.write_text("a line the workflow wrote before\n")
     res = run_sfm(d, tmp_path / "work", intrinsics_matrix(120, 120, 63.5, 47.5), SfMConfig(threads=2),
                   log_path=log_path)
+    assert len(res.attempts) == 1 + len(SfMConfig().ladder)  # the fallback ladder tried every recipe
+    assert all(a["status"] == "failed" for a in res.attempts)
     assert res.status == "failed" and not res.ok
     assert "texture" in res.reason
     assert res.registered.sum() == 0 and res.registered.shape == (8,)
     assert np.isnan(res.R).all()
     # COLMAP's own log is appended to the rule's log
     text = log_path.read_text()
-    assert text.startswith("a line the workflow wrote before\n") and text.endswith(res.log)
+    assert text.startswith("a line the workflow wrote before\n" + res.log)
     assert "Feature extraction" in res.log
 
 
@@ -515,7 +517,7 @@ def test_a_colmap_abort_is_a_failed_sequence_not_a_dead_workflow(tmp_path):
         seqio.write_rgb(d / seqio.frame_name(i), (rng.random((240, 320, 3)) * 255).astype(np.uint8))
     work = tmp_path / "work"
     out = {}
-    t = threading.Thread(target=lambda: out.setdefault("res", run_sfm(d, work, None, SfMConfig())))
+    t = threading.Thread(target=lambda: out.setdefault("res", run_sfm(d, work, None, SfMConfig(ladder=[]))))
     t.start()
     job = str(work / "sfm_job.json")
     child, deadline = None, time.monotonic() + 60
@@ -547,3 +549,66 @@ def test_longest_unbroken_run_cuts_at_breaks():
     assert longest_unbroken_run(shared[[0, 2]], inliers[[0, 2]], 15, 0.2)[:2] == (0, 3)
     assert longest_unbroken_run(np.array([1, 30, 30, 1]), np.array([40, 40, 40, 40]), 15, 0.2)[:2] == (1, 4)
     assert longest_unbroken_run(np.array([30, 1, 30]), np.array([40, 40, 40]), 15, 0.2)[:2] == (0, 2)
+
+
+# ------------------------------------------------------------------------------------------------
+# the fallback ladder
+
+
+def test_ladder_recipes_are_checked():
+    with pytest.raises(ValueError, match=r"sfm.ladder\[0\].magic: unknown SfM option"):
+        run_sfm(".", ".", None, SfMConfig(ladder=[{"magic": 1}]))
+    with pytest.raises(ValueError, match=r"ladder\[1\]: a recipe cannot hold a ladder"):
+        run_sfm(".", ".", None, SfMConfig(ladder=[{"seed": 1}, {"ladder": []}]))
+    with pytest.raises(ValueError, match=r"SfMConfig.mapper"):
+        run_sfm(".", ".", None, SfMConfig(ladder=[{"mapper": "magic"}]))
+    with pytest.raises(ValueError, match=r"ladder\[0\]: expected a non-empty mapping"):
+        run_sfm(".", ".", None, SfMConfig(ladder=[{}]))
+
+
+@pytest.mark.slow
+def test_the_ladder_rescues_a_failed_sequence_and_the_report_lists_every_attempt(tmp_path):
+    """A first recipe that cannot work (no image pair can reach 10^5 verified matches), a second
+    that still cannot (the incremental mapper on the same empty database), a third that can: the
+    sequence is reconstructed by the third, each attempt is recorded with its verdict, and the
+    quality table shows all three. The kept cameras are checked against ground truth."""
+    import pandas as pd
+
+    from vpdr.reconstruct.dense import DenseConfig
+    from vpdr.reconstruct.pipeline import assess_store, quality_report, reconstruct_rgb
+    from vpdr.reconstruct.quality import QualityConfig
+
+    synth = pytest.importorskip("vpdr.synth", reason="vpdr.synth (the generator) is not available")
+    cfg = synth.SynthConfig(height=120, width=160, n_frames=(10, 10), arc_deg=(60.0, 60.0), gt_points=2000)
+    synth.generate_sequence("car", 1, tmp_path / "seq", tmp_path / "gt", cfg, seed=0)
+    intr = seqio.read_intrinsics(tmp_path / "seq" / seqio.INTRINSICS)
+    frames = tmp_path / "frames"
+    extract_frames(tmp_path / "seq" / seqio.VIDEO, frames / "images", intr,
+                   FramesConfig(max_frames=None, select_sharpest=False), index_path=frames / "frames.parquet")
+    sfm = SfMConfig(threads=2, min_num_inliers=100_000,
+                    ladder=[{"mapper": "incremental"}, {"min_num_inliers": 15, "mapper": "global"}])
+    log_path = tmp_path / "rule.log"
+    q = reconstruct_rgb(frames, tmp_path / "s.zarr", tmp_path / "work", "car", "s", sfm, DenseConfig(),
+                        log_path=log_path)
+    assert "failure" not in q, q.get("failure")
+    assert q["attempts"] == 3 and q["sfm_recipe"] == "min_num_inliers=15,mapper=global"
+    a = q["sfm_attempts"]
+    assert [x["status"] for x in a] == ["failed", "failed", "ok"]
+    assert [x["recipe"] for x in a] == ["default", "mapper=incremental", "min_num_inliers=15,mapper=global"]
+    assert "no model" in a[0]["reason"] and a[2]["reason"] == ""
+    assert a[0]["registered"] == 0 and a[2]["registered"] >= 0.9 * a[2]["n_frames"] and all(x["time_s"] > 0 for x in a)
+    # the kept model is the third attempt's, in its own folder; COLMAP's log holds all three runs
+    assert (tmp_path / "work" / "attempt2" / "model").is_dir()
+    assert "### vpdr: SfM attempt 3 of 3: min_num_inliers=15,mapper=global" in log_path.read_text()
+
+    row = assess_store(tmp_path / "s.zarr", tmp_path / "s.json", QualityConfig(), "car", "s",
+                       ground_truth=tmp_path / "gt")
+    assert row["status"] == "ok", row["reason"]
+    assert row["rot_err_med_deg"] < 1.0, row["rot_err_med_deg"]
+    df = quality_report([tmp_path / "s.json"], tmp_path / "quality.csv")
+    csv = pd.read_csv(tmp_path / "quality.csv")
+    assert csv.loc[0, "attempts"] == 3 and df.loc[0, "attempts"] == 3
+    log_cell = csv.loc[0, "attempt_log"]
+    n = a[0]["n_frames"]
+    assert log_cell.startswith(f"1. default: failed, 0/{n} registered (COLMAP returned no model")
+    assert "2. mapper=incremental: failed" in log_cell and "3. min_num_inliers=15,mapper=global: ok" in log_cell

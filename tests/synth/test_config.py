@@ -25,6 +25,23 @@ def test_bad_values_name_the_field():
         from_dict(SynthConfig, {"n_clutter": -1}, "synth")
 
 
+def test_capture_mode_is_validated():
+    with pytest.raises(ValueError, match=r"synth\.capture: expected one of \('walkaround', 'turntable'\), got 'orbit'"):
+        SynthConfig(capture="orbit")
+    with pytest.raises(ValueError, match=r"synth\.capture"):
+        from_dict(SynthConfig, {"capture": "Turntable"}, "synth")
+    for arc in ((0.0, 90.0), (180.0, 400.0)):
+        with pytest.raises(ValueError, match=r"synth\.turntable_arc_deg: expected within \(0, 360\]"):
+            SynthConfig(capture="turntable", turntable_arc_deg=arc)
+    with pytest.raises(ValueError, match=r"synth\.turntable_arc_deg: range"):
+        SynthConfig(turntable_arc_deg=(300.0, 200.0))
+    # a tripod does not wobble: low elevations the walk-around's wobble forbids are fine
+    with pytest.raises(ValueError, match=r"synth\.elevation_deg"):
+        SynthConfig(elevation_deg=(3.0, 20.0))
+    cfg = from_dict(SynthConfig, {"capture": "turntable", "elevation_deg": [3.0, 20.0]}, "synth")
+    assert cfg.capture == "turntable" and cfg.turntable_arc_deg == (360.0, 360.0)
+
+
 def test_from_yaml_like_dict():
     cfg = from_dict(SynthConfig, {"n_frames": [8, 12], "backdrop": False}, "synth")
     assert cfg.n_frames == (8, 12) and cfg.backdrop is False

@@ -159,6 +159,34 @@ def test_generator_is_deterministic(tmp_path, sequences, tiny_cfg):
     assert not np.allclose(c0["T"][0], c2["T"][0])
 
 
+def test_walkaround_output_is_pinned(sequences):
+    """The default capture's random streams and renderer are unchanged: poses, mask sizes and pixels
+    of the shared car sequence as recorded before the turntable mode was added."""
+    seq, gt, meta = sequences["car"]
+    assert meta["capture"] == "walkaround" and "turntable" not in meta
+    cams = seqio.read_cameras(gt / seqio.CAMERAS)
+    R0 = [
+        [-0.99284308223, -0.082461361459, -0.086387139867],
+        [0.044152499917, 0.418654506352, -0.907071640535],
+        [0.110964727815, -0.904394011578, -0.412017355221],
+    ]
+    np.testing.assert_allclose(cams["R"][0], R0, atol=1e-10)
+    np.testing.assert_allclose(cams["T"][0], [0.617800634487, 1.333364608363, 6.78657866833], atol=1e-10)
+    np.testing.assert_allclose(cams["T"][-1], [0.149583639336, 0.367910538177, 7.193509237541], atol=1e-10)
+    fr = seqio.read_gt_frames(gt / seqio.FRAMES)
+    # tolerances allow another CPU's ray-triangle rounding, not another path or noise draw
+    np.testing.assert_allclose(fr["mask"].sum(axis=(1, 2)), [798, 810, 1068, 1172, 840, 675], atol=3)
+    # 32 background pixels: another noise draw (difference std 2.1 grey levels) moves most by > 1
+    rgb0 = seqio.read_rgb(seq / seqio.RGB_DIR / seqio.frame_name(0))
+    rgb5 = seqio.read_rgb(seq / seqio.RGB_DIR / seqio.frame_name(5))
+    np.testing.assert_allclose(
+        rgb0[30, 20:36, 0], [25, 52, 83, 52, 25, 12, 47, 19, 20, 22, 21, 54, 29, 35, 32, 35], atol=1
+    )
+    np.testing.assert_allclose(
+        rgb5[5, 40:56, 1], [58, 106, 22, 38, 40, 38, 63, 114, 36, 90, 37, 39, 51, 62, 111, 68], atol=1
+    )
+
+
 def test_bad_category_is_named(tmp_path, tiny_cfg):
     with pytest.raises(ValueError, match="category: expected one of"):
         generate_sequence("sofa", 0, tmp_path / "s", tmp_path / "g", tiny_cfg, seed=0)

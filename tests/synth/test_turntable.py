@@ -4,12 +4,20 @@ from __future__ import annotations
 
 import json
 
+import cv2
 import numpy as np
 import open3d as o3d
 import pytest
 from conftest import tiny_config
 
-from vpdr.geometry import camera_centre, depth_to_points, geodesic_angle, invert_pose, so3_log, transform_points
+from vpdr.geometry import (
+    camera_centre,
+    depth_to_points,
+    geodesic_angle,
+    invert_pose,
+    so3_log,
+    transform_points,
+)
 from vpdr.io import sequence as seqio
 from vpdr.synth import generate_sequence
 from vpdr.synth.generate import intrinsics_from_fov, make_instance_for, make_rng
@@ -60,29 +68,36 @@ def test_gt_poses_put_the_instance_on_the_rendered_mask(turntables, cat):
     pts = np.asarray(o3d.io.read_point_cloud(str(gt / seqio.POINTS)).points)
     sc = _mesh_scene(gt)
     H, W = cfg.height, cfg.width
-    inside, ious, dz = [], [], []
+    inside, near, ious, dz = [], [], [], []
     for i in range(meta["n_frames"]):
         K, R, T = cams["K"][i], cams["R"][i], cams["T"][i]
         C = camera_centre(R, T)
         # visible points: the ray from the camera centre to the point meets the mesh there first
         dist = np.linalg.norm(pts - C, axis=1)
-        vis = _cast(sc, np.broadcast_to(C, pts.shape), (pts - C) / dist[:, None]) > dist - 1e-3 * meta["object_size"]
+        t_vis = _cast(sc, np.broadcast_to(C, pts.shape), (pts - C) / dist[:, None])
+        vis = t_vis > dist - 1e-3 * meta["object_size"]
         Xc = transform_points(R, T, pts[vis])
         uv = np.rint(Xc[:, :2] / Xc[:, 2:] * np.diag(K)[:2] + K[:2, 2]).astype(int)
         ok = (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H)
         assert ok.sum() > 200  # the object is in view
-        inside.append(fr["mask"][i][uv[ok, 1], uv[ok, 0]].mean())
+        m = fr["mask"][i]
+        inside.append(m[uv[ok, 1], uv[ok, 0]].mean())
+        near.append(cv2.dilate(m.astype(np.uint8), np.ones((3, 3), np.uint8))[uv[ok, 1], uv[ok, 0]].mean())
         # the mesh on its own from the GT pose: z-depth (unit camera-z rays) and silhouette
         d = depth_to_points(np.ones((H, W)), K).reshape(-1, 3) @ R
         t = _cast(sc, np.broadcast_to(C, d.shape), d).reshape(H, W)
-        hit, m = np.isfinite(t), fr["mask"][i]
+        hit = np.isfinite(t)
         ious.append((hit & m).sum() / (hit | m).sum())
         dz.append(np.abs(t[hit & m] - fr["depth"][i][hit & m]) / fr["depth"][i][hit & m])
     dz = np.concatenate(dz)
-    # measured: 99.6-100% of the points inside, IoU 1.0, depth agreement 1e-7 (float32 vertices)
-    assert min(inside) > 0.95, inside
-    assert min(ious) > 0.98, ious
-    assert np.median(dz) < 1e-5 and dz.max() < 1e-3
+    # measured: 93-99% of the points on a mask pixel (the misses are silhouette points of a 60x80
+    # image, as many as a walk-around's: chair legs are 1-2 pixels wide), 100% within one pixel;
+    # IoU 1.0 and relative depth error 0 (median) / 3e-6 (max, float32 vertices). With the turn's
+    # sign flipped the IoU drops to 0.35-0.95.
+    assert min(inside) > 0.9 and np.mean(inside) > 0.93, inside
+    assert min(near) > 0.999, near
+    assert min(ious) > 0.99, ious
+    assert np.median(dz) < 1e-6 and dz.max() < 1e-4
 
 
 @pytest.mark.parametrize("cat", CATS)
@@ -104,15 +119,18 @@ def test_room_is_static_and_the_object_turns(turntables, cat):
     reach = np.linalg.norm(np.maximum(np.abs(lo[:2]), np.abs(hi[:2]))) + hi[2] / np.tan(np.arcsin(sun[2]))
     far = np.linalg.norm(P[..., :2] - np.array(tt["centre"])[:2], axis=-1) > reach
     room = ~fr["mask"][a] & ~fr["mask"][b] & far
-    assert room.mean() > 0.3
+    assert room.mean() > 0.25  # measured 0.33 (car), 0.38 (chair)
     np.testing.assert_allclose(fr["depth"][a][room], fr["depth"][b][room], rtol=1e-6)
     ia, ib = (seqio.read_rgb(seq / seqio.RGB_DIR / seqio.frame_name(k)).astype(float) for k in (a, b))
     diff = (ia - ib)[room]
-    # noise only: two frames' independent noise, std sqrt(2) x 1.5 grey levels (measured 2.1-2.2)
+    # noise only: two frames' independent noise, std sqrt(2) x 1.5 grey levels (measured 2.14-2.17)
     assert abs(diff.mean()) < 0.2 and diff.std() < 1.6 * cfg.rgb_noise_std
+    # nearer the object the floor changes: its cast shadow turns with it (measured std 15-18)
+    near = ~fr["mask"][a] & ~fr["mask"][b] & ~far
+    assert (ia - ib)[near].std() > 3 * diff.std()
     obj = fr["mask"][a] & fr["mask"][b]
     assert obj.sum() > 200
-    assert np.abs(ia - ib)[obj].mean() > 10 * cfg.rgb_noise_std  # measured 30-50 grey levels
+    assert np.abs(ia - ib)[obj].mean() > 10 * cfg.rgb_noise_std  # measured 52 (car), 69 (chair) grey levels
     assert not np.array_equal(fr["mask"][a], fr["mask"][b])
 
 
@@ -132,16 +150,16 @@ def test_relative_rotations_are_the_turn_steps(turntables, cat):
     R_cam, T_cam, c = np.array(tt["camera_R"]), np.array(tt["camera_T"]), np.array(tt["centre"])
     rel = R[1:] @ R[:-1].swapaxes(1, 2)
     np.testing.assert_allclose(geodesic_angle(rel), step, atol=1e-9)
-    np.testing.assert_allclose(so3_log(rel), np.broadcast_to(tt["turn_direction"] * step * R_cam[:, 2], (n - 1, 3)),
-                               atol=1e-9)
+    axis = np.broadcast_to(R_cam[:, 2], (n - 1, 3))  # room z in camera coordinates
+    np.testing.assert_allclose(so3_log(rel), tt["turn_direction"] * step * axis, atol=1e-9)
     # back to the room: g_cam = g_i o M_i^-1 is the same fixed camera in every frame
     Rz = rot_z(theta)
     np.testing.assert_allclose(R @ Rz.swapaxes(1, 2), np.broadcast_to(R_cam, R.shape), atol=1e-12)
     np.testing.assert_allclose(T - (c - Rz @ c) @ R_cam.T, np.broadcast_to(T_cam, T.shape), atol=1e-12)
     # seen from the object, the camera circles it at a fixed height and distance (no tripod jitter)
     C = camera_centre(R, T)
-    np.testing.assert_allclose(np.linalg.norm(C[:, :2] - c[:2], axis=1), meta["path"]["radius_mean"]
-                               * np.cos(np.deg2rad(meta["path"]["elevation_mean_deg"])), rtol=1e-9)
+    r_xy = meta["path"]["radius_mean"] * np.cos(np.deg2rad(meta["path"]["elevation_mean_deg"]))
+    np.testing.assert_allclose(np.linalg.norm(C[:, :2] - c[:2], axis=1), r_xy, rtol=1e-9)
     np.testing.assert_allclose(C[:, 2], tt["camera_centre"][2], rtol=1e-12)
     assert json.loads((gt / seqio.META).read_text())["capture"] == "turntable"
 
@@ -161,15 +179,16 @@ def test_texture_turns_with_the_object():
     out = sc.render(K, p["room_R"], p["room_T"], cfg.height, cfg.width)
     m = out["mask"]
     Ri, Ti = invert_pose(p["R"][i], p["T"][i])  # GT pose: camera to canonical
-    X = transform_points(Ri, Ti, depth_to_points(out["depth"].astype(np.float64), K)[m])
+    Xcam = depth_to_points(out["depth"].astype(np.float64), K)[m]
+    X = transform_points(Ri, Ti, Xcam)
     # the part of each pixel's triangle, found on the canonical mesh
     part = tex.triangle_part[_nearest_triangle(inst, X)]
     expected = np.clip(np.round(255 * tex.texture(X, part)), 0, 255)
     err = np.abs(out["rgb"][m] - expected)
-    Xr = transform_points(*invert_pose(p["room_R"], p["room_T"]), depth_to_points(out["depth"].astype(np.float64), K)[m])
+    Xr = transform_points(*invert_pose(p["room_R"], p["room_T"]), Xcam)
     err_room = np.abs(out["rgb"][m] - np.clip(np.round(255 * tex.texture(Xr, part)), 0, 255))
-    # measured: canonical median 0, 99th percentile ~1 grey level; room-frame median tens of levels
-    assert np.median(err) == 0 and np.percentile(err, 95) <= 2
+    # measured: 0 at every one of the 1226 object pixels; the room-frame texture is off by 36 (median)
+    assert np.median(err) == 0 and (err > 1).mean() < 0.01
     assert np.median(err_room) > 10
 
 

@@ -132,7 +132,9 @@ def reconstruct_rgb(frames_dir, store_path, work_dir, category: str, sequence: s
     q.update(link_ratio=res.link_ratio, weakest_link="-".join(res.weakest_link), step_ratio=res.step_ratio,
              sfm_breaks="; ".join("-".join(b) for b in res.breaks), sfm_trimmed="; ".join(res.trimmed),
              method="colmap", mapper=res.mapper, matching=res.matching, sfm_status=res.status,
-             other_model_sizes=list(res.other_model_sizes), timings=res.timings)
+             other_model_sizes=list(res.other_model_sizes), timings=res.timings,
+             attempts=len(res.attempts), sfm_recipe=_kept_recipe(res), sfm_masks=res.masks,
+             sfm_attempts=[{k: _json_value(v) for k, v in a.items()} for a in res.attempts])
     if not res.ok or reg.sum() < 2:
         q["failure"] = f"SfM failed: {res.reason or 'fewer than 2 frames registered'}"
         log.warning("%s/%s: %s", category, sequence, q["failure"])
@@ -146,6 +148,17 @@ def reconstruct_rgb(frames_dir, store_path, work_dir, category: str, sequence: s
         D_conf=conf.astype(np.float32), images=images[reg], frame_ids=source_frames[reg],
         category=category, sequence=sequence, source="colmap", units="sfm-units", quality=q))
     return q
+
+
+def _kept_recipe(res) -> str:
+    """The ladder recipe of the model that was kept ("" when every attempt failed)."""
+    return next((a["recipe"] for a in res.attempts if a["status"] == "ok"), "") if res.ok else ""
+
+
+def _json_value(v):
+    if isinstance(v, float) and not np.isfinite(v):
+        return None
+    return v.item() if isinstance(v, np.generic) else v
 
 
 def read_depth_frames(seq_dir, source_frames: np.ndarray, shape_hw: tuple[int, int]) -> np.ndarray:
@@ -232,6 +245,8 @@ def assess_store(store_path, out_json, cfg: QualityConfig, category: str, sequen
     status, reason = gate(q, cfg, failure=q.get("failure"))
     row = {"category": category, "sequence": sequence, "method": q.get("method", s.attrs["source"]),
            "status": status, "reason": reason, **{k: v for k, v in q.items() if _scalar(v)}}
+    if q.get("sfm_attempts"):  # every run of the SfM fallback ladder, for the report
+        row["sfm_attempts"] = q["sfm_attempts"]
     # ground truth: the generator's (cameras.npz + frames.npz), or a user capture's reference poses
     # (cameras.npz only, written by the ingest rule; an empty folder when the capture has none)
     if ground_truth is not None and len(s) >= 3 and (Path(ground_truth) / seqio.CAMERAS).exists():
@@ -270,12 +285,18 @@ def _clean(d: dict) -> dict:
 
 
 QUALITY_COLUMNS = ["category", "sequence", "method", "registered_fraction", "rot_err_med_deg",
-                   "centre_err_med_rel", "status", "reason"]
+                   "centre_err_med_rel", "status", "reason", "attempts"]
 
 
 def quality_report(json_files, out_csv) -> pd.DataFrame:
     """Dataset-wide quality table (one row per sequence; the key columns first)."""
     rows = [json.loads(Path(f).read_text()) for f in json_files]
+    for r in rows:
+        # one text cell per sequence: each attempt's recipe, verdict and reason, in order
+        attempts = r.pop("sfm_attempts", None) or []
+        r["attempt_log"] = " | ".join(
+            f"{i + 1}. {a['recipe']}: {a['status']}, {a['registered']}/{a['n_frames']} registered"
+            + (f" ({a['reason']})" if a.get("reason") else "") for i, a in enumerate(attempts))
     df = pd.DataFrame(rows)
     for c in QUALITY_COLUMNS:
         if c not in df:

@@ -19,6 +19,7 @@ Conventions: poses are world-to-camera, OpenCV axes; ``K`` uses OpenCV pixel cen
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -43,6 +44,7 @@ log = logging.getLogger(__name__)
 MAPPERS = ("global", "incremental")
 MATCHINGS = ("auto", "sequential", "exhaustive")
 CAMERA_MODELS = ("SIMPLE_RADIAL", "PINHOLE", "SIMPLE_PINHOLE", "RADIAL")
+OBJECT_MASKS = ("auto", "on", "off")
 
 
 @dataclass
@@ -71,6 +73,10 @@ class SfMConfig:
     # SIFT
     max_num_features: int = 8192
     max_image_size: int = -1  # -1: full working resolution
+    sift_peak_threshold: float = 0.02 / 3  # COLMAP's default; lower finds more features on weak texture
+    sift_upright: bool = False  # one orientation per feature (rolls stay small in a walk-around)
+    domain_size_pooling: bool = False  # DSP-SIFT descriptors (COLMAP: better matches, slower)
+    guided_matching: bool = False  # re-match under the verified two-view geometry (more inliers)
     # Mapper: "global" (GLOMAP) or "incremental". Global by measurement on templeSR (real photos,
     # 22.5 deg apart): see notes in run_sfm's docstring.
     mapper: str = "global"
@@ -124,6 +130,22 @@ class SfMConfig:
     # gate (40 deg, 11/12 frames; 7 deg, 11/13): an end frame's break is as often a sign of a wrong
     # model as a bad frame.
     trim_end_frames: int = 0
+    # Fallback ladder: when a model fails a check, :func:`run_sfm` retries by itself with each
+    # recipe in turn (a mapping of the options above to change, e.g. ``{mapper: incremental}``),
+    # keeps the first model that passes every check and records every attempt. [] = no retries.
+    # Default by measurement (benchmarks/bench_sfm_checks.py --seeds 16, 2026-12-20, estimated
+    # intrinsics): COLMAP's incremental mapper with guided matching registers fewer frames than
+    # the global one but its models were right (0.7-1.8 deg median) on 5 of the 10 weakly
+    # textured cars the global model failed; it cannot catch the wrong global models that pass.
+    # Turntable videos (camera still, the object turning): "auto" detects them (at least
+    # `turntable_static_fraction` of the pixels still in 90% of the frames; a walk-around has
+    # almost none) and hands COLMAP masks of the moving object, so that the poses are relative to
+    # the object, not the room; "off" never masks, "on" always does (vpdr.reconstruct.masks).
+    object_masks: str = "auto"
+    turntable_static_fraction: float = 0.25
+    mask_threshold: float = 12.0  # grey levels: a pixel moves where it differs more from the median
+    mask_dilate_px: int = 3
+    ladder: list[dict] = field(default_factory=lambda: [{"mapper": "incremental", "guided_matching": True}])
 
 
 @dataclass
@@ -160,6 +182,12 @@ class SfMResult:
         timings: seconds of "extraction", "matching", "mapping" (child process wall clock).
         log: COLMAP's log text.
         model_dir: folder of the kept COLMAP model (binary format), "" when there is none.
+        attempts: one dict per COLMAP run of the fallback ladder, in order (``recipe`` as text and
+            its ``options``, ``time_s``, ``registered`` / ``n_frames``, ``link_ratio``,
+            ``points_per_image``, ``step_ratio``, ``status``, ``reason``); the result is the first
+            attempt that passed, else the first attempt (its reason).
+        masks: "" when COLMAP saw whole frames, else why it saw the moving object only (e.g.
+            ``turntable: 81% of the pixels still``).
     """
 
     image_names: list[str]
@@ -191,6 +219,8 @@ class SfMResult:
     weakest_link: tuple[str, str] = ("", "")
     breaks: list = field(default_factory=list)
     trimmed: list = field(default_factory=list)
+    attempts: list = field(default_factory=list)
+    masks: str = ""
 
     @property
     def registered_fraction(self) -> float:
@@ -214,6 +244,30 @@ def _check_config(cfg: SfMConfig) -> None:
         raise ValueError(f"SfMConfig.overlap: expected >= 1, got {cfg.overlap}")
     if cfg.trim_end_frames < 0:
         raise ValueError(f"SfMConfig.trim_end_frames: expected >= 0 (0 = off), got {cfg.trim_end_frames}")
+    if cfg.object_masks not in OBJECT_MASKS:
+        raise ValueError(f"SfMConfig.object_masks: expected one of {OBJECT_MASKS}, got {cfg.object_masks!r}")
+    if not isinstance(cfg.ladder, (list, tuple)):
+        raise ValueError(f"SfMConfig.ladder: expected a list of option mappings, got {cfg.ladder!r}")
+    for k, recipe in enumerate(cfg.ladder):
+        if not isinstance(recipe, dict) or not recipe:
+            raise ValueError(f"SfMConfig.ladder[{k}]: expected a non-empty mapping of SfM options, got {recipe!r}")
+        if "ladder" in recipe:
+            raise ValueError(f"SfMConfig.ladder[{k}]: a recipe cannot hold a ladder of its own")
+        _check_config(_recipe_config(cfg, recipe, f"sfm.ladder[{k}]"))
+
+
+def _recipe_config(cfg: SfMConfig, recipe: dict, where: str = "sfm.ladder") -> SfMConfig:
+    """``cfg`` with the options of one ladder recipe changed (and no ladder of its own)."""
+    fields = {f.name for f in dataclasses.fields(SfMConfig)}
+    for key in recipe:
+        if key not in fields:
+            raise ValueError(f"{where}.{key}: unknown SfM option (known: {', '.join(sorted(fields))})")
+    return from_dict(SfMConfig, {**to_dict(cfg), **recipe, "ladder": []}, where)
+
+
+def recipe_name(recipe: dict) -> str:
+    """A ladder recipe as text: ``default`` for no change, else ``key=value,...`` in the given order."""
+    return ",".join(f"{k}={v}" for k, v in recipe.items()) or "default"
 
 
 def sequential_pairs(n: int, overlap: int, quadratic: bool, loop_closure: bool, loop_overlap: int):
@@ -337,9 +391,14 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
     the global mapper registered 16/16, COLMAP's default incremental mapper 13/16; the relaxed
     incremental options in :class:`SfMConfig` also reach 16/16.
 
+    Fallback ladder: when the model fails a check (or COLMAP fails), COLMAP runs again with each
+    recipe of ``cfg.ladder`` in turn, in ``work_dir/attempt<k>``, until a model passes every check;
+    ``SfMResult.attempts`` records every run.
+
     Args:
         image_dir: folder of frames (png/jpg, sorted by name = temporal order), all the same size.
-        work_dir: scratch folder for COLMAP's database and models (created; old contents replaced).
+        work_dir: scratch folder for COLMAP's database and models (created; old contents replaced;
+            the ladder's attempts go to ``attempt1``, ``attempt2``, ... inside it).
         K: (3, 3) known intrinsics in OpenCV convention (kept fixed), or None to estimate them.
         cfg: options.
         log_path: file that COLMAP's log is appended to (default ``work_dir/colmap.log``).
@@ -353,7 +412,6 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
     Raises:
         ValueError for invalid input: missing folder, fewer than 2 frames, bad K or config.
     """
-    from vpdr.geometry.camera import opencv_to_colmap_intrinsics
     from vpdr.io.sequence import list_frames
 
     cfg = cfg or SfMConfig()
@@ -381,6 +439,71 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
     work_dir.mkdir(parents=True, exist_ok=True)
     log_path = Path(log_path) if log_path is not None else work_dir / "colmap.log"
     log_path.parent.mkdir(parents=True, exist_ok=True)
+    for old in work_dir.glob("attempt[0-9]*"):  # a previous run's retries must not look current
+        shutil.rmtree(old, ignore_errors=True)
+    mask_dir, masks_note = _object_masks(image_dir, frames, work_dir, cfg)
+    recipes = [{}] + [dict(r) for r in cfg.ladder]
+    attempts, first = [], None
+    for k, recipe in enumerate(recipes):
+        cfg_k = _recipe_config(cfg, recipe)
+        if k:
+            log.warning("SfM on %s: attempt %d of %d failed (%s); retrying with %s", image_dir, k, len(recipes),
+                        attempts[-1]["reason"], recipe_name(recipe))
+            with open(log_path, "a") as logf:
+                logf.write(f"\n### vpdr: SfM attempt {k + 1} of {len(recipes)}: {recipe_name(recipe)}\n")
+        # each attempt in its own folder: the kept model's folder (model_dir) stays valid
+        res = _run_attempt(image_dir, names, work_dir / f"attempt{k}" if k else work_dir, K, cfg_k, log_path,
+                           source_frames, mask_dir)
+        attempts.append({
+            "recipe": recipe_name(recipe), "options": recipe, "time_s": float(res.timings.get("total", np.nan)),
+            "registered": int(res.registered.sum()), "n_frames": n, "link_ratio": float(res.link_ratio),
+            "points_per_image": float(res.points_per_image), "step_ratio": float(res.step_ratio),
+            "status": res.status, "reason": res.reason})
+        first = first or res
+        if res.ok:
+            break
+    out = res if res.ok else first
+    out.attempts, out.masks = attempts, masks_note
+    if len(attempts) > 1:
+        log.info("SfM on %s: %s after %d attempts (%s)", image_dir, out.status, len(attempts),
+                 "; ".join(f"{a['recipe']}: {a['status']}" for a in attempts))
+    return out
+
+
+def _object_masks(image_dir: Path, frames: list[Path], work_dir: Path, cfg: SfMConfig):
+    """COLMAP masks of the moving object for a turntable video: (mask folder or None, note)."""
+    from vpdr.io.sequence import read_rgb
+    from vpdr.reconstruct import masks
+
+    mask_dir = work_dir / "masks"
+    if mask_dir.exists():
+        shutil.rmtree(mask_dir)
+    if cfg.object_masks == "off":
+        return None, ""
+    images = np.stack([read_rgb(p) for p in frames])
+    still = masks.static_fraction(images, cfg.mask_threshold)
+    if cfg.object_masks == "auto" and still < cfg.turntable_static_fraction:
+        return None, ""
+    import cv2
+
+    m = masks.moving_masks(images, cfg.mask_threshold, cfg.mask_dilate_px)
+    mask_dir.mkdir(parents=True)
+    for p, mi in zip(frames, m, strict=True):  # COLMAP reads <mask_path>/<image name>.png; 0 = no features there
+        cv2.imwrite(str(mask_dir / f"{p.name}.png"), mi.astype(np.uint8) * 255)
+    note = f"turntable: {still:.0%} of the pixels still" if cfg.object_masks == "auto" else \
+        f"object_masks=on ({still:.0%} of the pixels still)"
+    log.info("SfM on %s: %s; COLMAP sees the moving object only (masks cover %.0f%% of the frames)",
+             image_dir, note, 100 * m.mean())
+    return mask_dir, note
+
+
+def _run_attempt(image_dir: Path, names: list[str], work_dir: Path, K, cfg: SfMConfig, log_path: Path,
+                 source_frames: np.ndarray, mask_dir: Path | None = None) -> SfMResult:
+    """One COLMAP run (child process) with one set of options, and the checks on its model."""
+    from vpdr.geometry.camera import opencv_to_colmap_intrinsics
+
+    n = len(names)
+    work_dir.mkdir(parents=True, exist_ok=True)
     job = {
         "image_dir": str(image_dir.resolve()),
         "work_dir": str(work_dir.resolve()),
@@ -389,6 +512,7 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
         "K_colmap": None if K is None else opencv_to_colmap_intrinsics(K).tolist(),
         "cfg": to_dict(cfg),
         "out": str((work_dir / "sfm_result.npz").resolve()),
+        "mask_dir": None if mask_dir is None else str(Path(mask_dir).resolve()),
     }
     out = Path(job["out"])
     if out.exists():
@@ -597,11 +721,16 @@ def _colmap_job(job: dict) -> None:
         reader.camera_params = ",".join(repr(float(v)) for v in (Kc[0, 0], Kc[1, 1], Kc[0, 2], Kc[1, 2]))
     else:
         reader.camera_model = cfg.camera_model
+    if job.get("mask_dir"):
+        reader.mask_path = job["mask_dir"]
     ext = pycolmap.FeatureExtractionOptions()
     ext.num_threads = threads
     ext.max_image_size = cfg.max_image_size
     ext.use_gpu = False
     ext.sift.max_num_features = cfg.max_num_features
+    ext.sift.peak_threshold = cfg.sift_peak_threshold
+    ext.sift.upright = cfg.sift_upright
+    ext.sift.domain_size_pooling = cfg.domain_size_pooling
     t = time.perf_counter()
     # Register the images first, in order: multi-threaded extraction would number them in the order
     # its threads finish, and the mappers' results depend on the numbering (two runs with 2 threads
@@ -617,6 +746,7 @@ def _colmap_job(job: dict) -> None:
     mopt = pycolmap.FeatureMatchingOptions()
     mopt.num_threads = threads
     mopt.use_gpu = False
+    mopt.guided_matching = cfg.guided_matching
     vopt = pycolmap.TwoViewGeometryOptions()
     vopt.min_num_inliers = cfg.min_num_inliers
     vopt.ransac.random_seed = seed

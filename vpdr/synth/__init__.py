@@ -1,6 +1,6 @@
 """Procedural object categories with full ground truth (stand-in for FreiburgCars, LDOS, Pascal3D).
 
-- :func:`generate_sequence`: one walk-around sequence (RGB video, RGBD frames, intrinsics) of a
+- :func:`generate_sequence`: one walk-around or turntable sequence (RGB video, RGBD frames, intrinsics) of a
   new instance, plus its ground truth (cameras, clean depth, masks, mesh, dense points) kept apart;
 - :func:`generate_testset`: single cropped images of unseen instances with poses for the
   network's standard intrinsics (Pascal3D-style);

@@ -63,7 +63,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="python -m vpdr.synth", description=__doc__.split("\n")[0])
     ap.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    p = sub.add_parser("sequence", help="render one walk-around sequence + ground truth")
+    p = sub.add_parser("sequence", help="render one walk-around (or --capture turntable) sequence + ground truth")
     p.add_argument("category", choices=("car", "chair"))
     p.add_argument("index", type=int, help="instance / sequence number in the category")
     p.add_argument("seq_dir", help="input sequence folder to write")

@@ -83,7 +83,7 @@ class Scene:
         """Place the object at ``p_world = R p + t`` (canonical ``p``); the rest stays put.
 
         Open3D's ray-casting scene cannot move a geometry, so it is rebuilt with the same geometry
-        ids (about 1 ms with the default room, see ``generate_sequence``'s turntable mode).
+        ids (under 1 ms per frame with the default room and instance meshes, a few hundred triangles).
 
         Args:
             R: (3, 3) rotation; t: (3,) translation, metres.

@@ -209,6 +209,12 @@ $defs:
         type: number
         description: frame rate written into video.mp4
         default: 10.0
+      capture:
+        type: string
+        description: '"walkaround": a hand-held camera circles the static object; "turntable": a fixed
+          camera (tripod) films the object turning about the vertical axis through its centre in a static
+          room (n_frames and max_step_deg then count the object''s turn)'
+        default: walkaround
       arc_deg:
         type: array
         description: azimuth covered by the path (360 = full circle)
@@ -251,6 +257,13 @@ $defs:
         type: number
         description: 'smoothness of the jitter: Gaussian correlation length in frames (0 = iid)'
         default: 3.0
+      turntable_arc_deg:
+        type: array
+        description: turn of the object over the sequence (360 = full turn), in equal steps and a random
+          direction
+        default:
+        - 360.0
+        - 360.0
       backdrop:
         type: boolean
         description: four textured walls around the scene (else sky beyond the floor)
@@ -500,6 +513,22 @@ $defs:
         type: integer
         description: '-1: full working resolution'
         default: -1
+      sift_peak_threshold:
+        type: number
+        description: COLMAP's default; lower finds more features on weak texture
+        default: 0.006666666666666667
+      sift_upright:
+        type: boolean
+        description: one orientation per feature (rolls stay small in a walk-around)
+        default: false
+      domain_size_pooling:
+        type: boolean
+        description: 'DSP-SIFT descriptors (COLMAP: better matches, slower)'
+        default: false
+      guided_matching:
+        type: boolean
+        description: re-match under the verified two-view geometry (more inliers)
+        default: false
       mapper:
         type: string
         description: 'Mapper: "global" (GLOMAP) or "incremental". Global by measurement on templeSR (real
@@ -575,6 +604,48 @@ $defs:
           (40 deg, 11/12 frames; 7 deg, 11/13): an end frame''s break is as often a sign of a wrong model
           as a bad frame.'
         default: 0
+      object_masks:
+        type: string
+        description: 'Fallback ladder: when a model fails a check, :func:`run_sfm` retries by itself with
+          each recipe in turn (a mapping of the options above to change, e.g. ``{mapper: incremental}``),
+          keeps the first model that passes every check and records every attempt. [] = no retries. Default
+          by measurement (benchmarks/bench_sfm_checks.py --seeds 16, 2026-12-20, estimated intrinsics):
+          COLMAP''s incremental mapper with guided matching registers fewer frames than the global one
+          but its models were right (0.7-1.8 deg median) on 5 of the 10 weakly textured cars the global
+          model failed; it cannot catch the wrong global models that pass. Turntable videos (camera still,
+          the object turning): "auto" detects them (at least `turntable_static_fraction` of the pixels
+          still in 90% of the frames; a walk-around has almost none) and hands COLMAP masks of the moving
+          object, so that the poses are relative to the object, not the room; "off" never masks, "on"
+          always does (vpdr.reconstruct.masks).'
+        default: auto
+      turntable_static_fraction:
+        type: number
+        description: 'Fallback ladder: when a model fails a check, :func:`run_sfm` retries by itself with
+          each recipe in turn (a mapping of the options above to change, e.g. ``{mapper: incremental}``),
+          keeps the first model that passes every check and records every attempt. [] = no retries. Default
+          by measurement (benchmarks/bench_sfm_checks.py --seeds 16, 2026-12-20, estimated intrinsics):
+          COLMAP''s incremental mapper with guided matching registers fewer frames than the global one
+          but its models were right (0.7-1.8 deg median) on 5 of the 10 weakly textured cars the global
+          model failed; it cannot catch the wrong global models that pass. Turntable videos (camera still,
+          the object turning): "auto" detects them (at least `turntable_static_fraction` of the pixels
+          still in 90% of the frames; a walk-around has almost none) and hands COLMAP masks of the moving
+          object, so that the poses are relative to the object, not the room; "off" never masks, "on"
+          always does (vpdr.reconstruct.masks).'
+        default: 0.25
+      mask_threshold:
+        type: number
+        description: 'grey levels: a pixel moves where it differs more from the median'
+        default: 12.0
+      mask_dilate_px:
+        type: integer
+        description: 'grey levels: a pixel moves where it differs more from the median'
+        default: 3
+      ladder:
+        type: array
+        description: 'grey levels: a pixel moves where it differs more from the median'
+        default:
+        - mapper: incremental
+          guided_matching: true
   dense:
     type: object
     additionalProperties: false

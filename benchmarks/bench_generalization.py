@@ -17,6 +17,11 @@ training views were):
   *different* sequences (no T_G involved: does the network put two scenes in one frame?);
 - ``object_removed_e_R``: single images with the object's box filled by a flat colour (the
   answer should then be at chance, ~ 90-120 deg: it must come from the object);
+- ``heldout_e_R_loso``: held-out frames with T_G fitted on the *other* held-out sequences (leave
+  one sequence out): ``heldout_e_R`` fits T_G on the very frames it scores, which a network that
+  answers in a frame of its own per scene (the sun, the room) also passes with a few sequences;
+- ``heldout_object_removed_e_R``: held-out frames with the object's box filled (the held-out
+  answer's own control);
 - ``flip_rate``: share of single images more than 150 deg off (front/back confusions);
 - ``validation_single_image_e_R``, ``validation_flip_rate``: the same single-image protocol on
   *training-split* instances no model trained on (the held-out sequences' objects, then never-filmed
@@ -53,7 +58,8 @@ FLIP_DEG = 150.0
 COLUMNS = ["category", "method", "setting", "single_image_e_R", "heldout_e_R", "cross_sequence_e_R_rel",
            "object_removed_e_R", "flip_rate", "training_stores", "n_train_sequences", "n_single_images",
            "n_heldout_frames", "validation_single_image_e_R", "validation_flip_rate",
-           "single_image_e_R_ci90", "validation_single_image_e_R_ci90", "n_validation_images"]
+           "single_image_e_R_ci90", "validation_single_image_e_R_ci90", "n_validation_images",
+           "heldout_e_R_loso", "heldout_object_removed_e_R"]
 
 
 def median_ci90(e: np.ndarray, seed: int = 0) -> str:
@@ -159,6 +165,10 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         t = ts_held.test
         pairs = cross_sequence_pairs(ts_held.group[t], 20_000, np.random.default_rng(seed))
         e_rel = relative_pose_errors(ts_held.R[t], ts_held.T[t], Rh[t], Th[t], pairs=pairs)[0]
+        e_loso = leave_one_sequence_out(ts_held, Rh, Th, metric)
+        imgs_h, K_h = edited_images(ts_held, "object box removed")
+        Rhr, Thr = predict(method, model, imgs_h, K_h)
+        e_held_removed = absolute_errors(dataclasses.replace(ts_held, images=imgs_h, K=K_h), Rhr, Thr, metric)[0]
         Rv, Tv = predict(method, model, val.images, val.K)
         e_val = absolute_errors(val, Rv, Tv, metric)[0]
         imgs, K = edited_images(single, "object box removed")
@@ -174,10 +184,25 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
             "validation_flip_rate": float(np.mean(e_val > FLIP_DEG)),
             "single_image_e_R_ci90": median_ci90(e_single, seed),
             "validation_single_image_e_R_ci90": median_ci90(e_val, seed), "n_validation_images": len(e_val),
+            "heldout_e_R_loso": float(np.median(e_loso)),
+            "heldout_object_removed_e_R": float(np.median(e_held_removed)),
         })
         print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
               flush=True)
     return rows
+
+
+def leave_one_sequence_out(ts, R, T, metric: bool) -> np.ndarray:
+    """e_R (deg) of each held-out sequence's frames with T_G fitted on the other sequences' frames.
+
+    Args:
+        ts: held-out TestSet (``group``: the sequence of each frame); R: (N, 3, 3), T: (N, 3) predicted.
+    """
+    errs = []
+    for g in np.unique(ts.group[ts.test]):
+        part = dataclasses.replace(ts, fit=ts.test & (ts.group != g), test=ts.test & (ts.group == g))
+        errs.append(absolute_errors(part, R, T, metric)[0])
+    return np.concatenate(errs)
 
 
 def main(argv=None) -> None:

@@ -72,6 +72,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="benchmarks/results/sfm_checks.csv")
     ap.add_argument("--seeds", type=int, default=10, help="harsh seeds 0..N-1 (default setting: 4 seeds)")
+    ap.add_argument("--first-seed", type=int, default=0, help="harsh seeds first..first+N-1 (fresh seeds: 16)")
     ap.add_argument("--threads", type=int, default=2, help="SfMConfig.threads (COLMAP's thread count)")
     ap.add_argument("--default-seeds", type=int, default=4, help="default-texture seeds 0..N-1")
     ap.add_argument("--split-at-breaks", action="store_true", help="SfMConfig.split_at_breaks (off by default)")
@@ -84,7 +85,7 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory(prefix="vpdr_sfm_checks_") as tmp:
-        for seed in range(a.seeds):
+        for seed in range(a.first_seed, a.first_seed + a.seeds):
             rows.append(one("harsh", seed, Path(tmp), a.split_at_breaks, a.threads, a.trim_end_frames,
                             not a.no_ladder))
             print(rows[-1], flush=True)

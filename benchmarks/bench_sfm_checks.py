@@ -42,12 +42,12 @@ SETTINGS = {
 
 
 def one(setting: str, seed: int, root: Path, split: bool = False, threads: int = 2, trim: int = 0,
-        ladder: bool = True, category: str = "car") -> dict:
+        ladder: bool = True, category: str = "car", max_aim_deg: float = SfMConfig.max_aim_deg) -> dict:
     w = root / f"{setting}{category}{seed}"
     synth.generate_sequence(category, seed, w / "seq", w / "gt", synth.SynthConfig(**SETTINGS[setting]), seed=seed)
     extract_frames(w / "seq" / seqio.VIDEO, w / "images", seqio.read_intrinsics(w / "seq" / seqio.INTRINSICS),
                    FramesConfig(max_frames=None, select_sharpest=False))
-    cfg = SfMConfig(threads=threads, split_at_breaks=split, trim_end_frames=trim)
+    cfg = SfMConfig(threads=threads, split_at_breaks=split, trim_end_frames=trim, max_aim_deg=max_aim_deg)
     if not ladder:
         cfg.ladder = []
     res = run_sfm(w / "images", w / "sfm", None, cfg)
@@ -58,7 +58,7 @@ def one(setting: str, seed: int, root: Path, split: bool = False, threads: int =
            "registered": int(m.sum()),
            "link_ratio": res.link_ratio, "step_ratio": res.step_ratio, "points_per_image": res.points_per_image,
            "breaks": len(res.breaks), "trimmed": len(res.trimmed), "status": res.status, "reason": res.reason,
-           "attempts": len(res.attempts), "masks": res.masks,
+           "attempts": len(res.attempts), "masks": res.masks, "aim_deg": res.aim_deg,
            "recipe": next((a["recipe"] for a in res.attempts if a["status"] == "ok"), "") if res.ok else "",
            "rot_err_med_deg": float("nan"), "rot_err_max_deg": float("nan")}
     if m.sum() >= 3:
@@ -78,6 +78,8 @@ def main(argv=None) -> None:
     ap.add_argument("--split-at-breaks", action="store_true", help="SfMConfig.split_at_breaks (off by default)")
     ap.add_argument("--trim-end-frames", type=int, default=0, help="SfMConfig.trim_end_frames (0 = off, the default)")
     ap.add_argument("--turntable-seeds", type=int, default=0, help="turntable car and chair seeds 0..N-1")
+    ap.add_argument("--max-aim-deg", type=float, default=SfMConfig.max_aim_deg,
+                    help="SfMConfig.max_aim_deg (inf = off)")
     ap.add_argument("--no-ladder", action="store_true", help="SfMConfig.ladder = [] (one COLMAP run per sequence)")
     ap.add_argument("--hard-captures", default=None,
                     help="also write the hard-captures table (case, frames, registered, rot_err_med_deg, status, "
@@ -87,16 +89,16 @@ def main(argv=None) -> None:
     with tempfile.TemporaryDirectory(prefix="vpdr_sfm_checks_") as tmp:
         for seed in range(a.first_seed, a.first_seed + a.seeds):
             rows.append(one("harsh", seed, Path(tmp), a.split_at_breaks, a.threads, a.trim_end_frames,
-                            not a.no_ladder))
+                            not a.no_ladder, max_aim_deg=a.max_aim_deg))
             print(rows[-1], flush=True)
         for seed in range(a.default_seeds):
             rows.append(one("default", seed, Path(tmp), a.split_at_breaks, a.threads, a.trim_end_frames,
-                            not a.no_ladder))
+                            not a.no_ladder, max_aim_deg=a.max_aim_deg))
             print(rows[-1], flush=True)
         for seed in range(a.turntable_seeds):
             for category in ("car", "chair"):
                 rows.append(one("turntable", seed, Path(tmp), a.split_at_breaks, a.threads, a.trim_end_frames,
-                                not a.no_ladder, category))
+                                not a.no_ladder, category, a.max_aim_deg))
                 print(rows[-1], flush=True)
     write_csv(a.out, rows)
     if a.hard_captures:

@@ -80,3 +80,12 @@ for s in levers dolly; do
         results/models/car/vpnet_supervised/model.pt
     python_bench --workdir "$RUNS/${s}_seed1" --setting "${s}_seed1" --n-train 30 --metric 0
 done
+# 9. no cue fixed within a video but the object: ambient light only (no sun, no shadows) and every
+#    training background replaced; new data, VpDR-Net for 2000 steps (README "The learning bench")
+cat > "$RUNS/no_scene_cues.yaml" <<'YAML'
+synth: {ambient: 1.0, shadows: false}
+train: {steps: 2000, augment_warmup: 600, checkpoint_every: 500, background_other: 0.5, background_texture: 0.3, background_flat: 0.2}
+YAML
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" --directory "$RUNS/no_scene_cues" "${DATA[@]}" \
+    results/models/car/vpdr/stage1.pt
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_2000_steps

@@ -18,6 +18,7 @@ from vpdr.reconstruct.sfm import (
     SfMConfig,
     _diagnose,
     _step_ratio,
+    aim_angle,
     check_model,
     link_ratio,
     longest_unbroken_run,
@@ -120,6 +121,34 @@ def test_step_ratio_and_diagnosis_catch_a_jumping_path():
            "points_per_image": 50.0}
     assert "registered only 2 of 24" in _diagnose(res, cfg, "No good initial image pair found")
     assert _diagnose({"registered": reg, "step_ratio": 1.05, "points_per_image": 50.0}, cfg, "") == ""
+
+
+def test_aim_angle_measures_how_well_the_cameras_aim_at_one_point():
+    """Cameras on a ring looking at its centre aim at it (0 deg); each turned by 10 deg about a
+    random axis perpendicular to its optical axis, 10 deg; a room scan looking outwards, > 90 deg
+    (the point nearest every axis is behind the cameras); the check fails an object model beyond the
+    limit and leaves the room scan alone."""
+    rng = np.random.default_rng(0)
+    n = 24
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    eye = np.stack([3 * np.cos(a), 3 * np.sin(a), 1 + 0.3 * np.sin(3 * a)], 1)
+    R, T = look_at(eye, np.zeros((n, 3)))
+    reg = np.ones(n, bool)
+    assert aim_angle(R, T, reg) == pytest.approx(0.0, abs=1e-6)
+    ax = rng.normal(size=(n, 3))
+    ax -= (ax * R[:, 2]).sum(1, keepdims=True) * R[:, 2]  # perpendicular to each optical axis
+    ax /= np.linalg.norm(ax, axis=1, keepdims=True)
+    Rt = np.einsum("nij,njk->nik", R, so3_exp(np.deg2rad(10.0) * ax))  # world-to-camera turned in the world
+    Tt = -np.einsum("nij,nj->ni", Rt, eye)
+    assert 7.0 < aim_angle(Rt, Tt, reg) < 13.0
+    Ro, To = look_at(eye, 2 * eye)  # looking away from the centre
+    assert aim_angle(Ro, To, reg) > 90.0
+    assert np.isnan(aim_angle(R, T, np.arange(n) < 2))
+    res = {"registered": reg, "step_ratio": 1.0, "points_per_image": 50.0, "aim_deg": aim_angle(Rt, Tt, reg)}
+    assert "do not aim at one object" in _diagnose(res, SfMConfig(), "")  # 10 deg > the default 5
+    assert _diagnose(res, SfMConfig(max_aim_deg=float("inf")), "") == ""
+    res["aim_deg"] = aim_angle(Ro, To, reg)  # a room scan aims at nothing: not judged by aim
+    assert _diagnose(res, SfMConfig(), "") == ""
 
 
 def test_link_ratio_skips_unmatched_pairs_and_finds_the_weakest():

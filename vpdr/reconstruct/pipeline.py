@@ -129,7 +129,8 @@ def reconstruct_rgb(frames_dir, store_path, work_dir, category: str, sequence: s
     q = compute_quality(N, res.R[reg], res.T[reg], source_frames[reg],
                         points_per_image=res.n_points3D[reg] if reg.any() else None,
                         reprojection_error=res.mean_reprojection_error, n_models=res.n_models)
-    q.update(link_ratio=res.link_ratio, weakest_link="-".join(res.weakest_link), step_ratio=res.step_ratio,
+    q.update(link_ratio=res.link_ratio, aim_deg=res.aim_deg, weakest_link="-".join(res.weakest_link),
+             step_ratio=res.step_ratio,
              sfm_breaks="; ".join("-".join(b) for b in res.breaks), sfm_trimmed="; ".join(res.trimmed),
              method="colmap", mapper=res.mapper, matching=res.matching, sfm_status=res.status,
              other_model_sizes=list(res.other_model_sizes), timings=res.timings,

@@ -115,6 +115,16 @@ class SfMConfig:
     min_points_per_image: float = 15.0  # mean 3D points seen per registered image
     min_link_ratio: float = 0.2  # weakest consecutive pair: shared 3D points / verified matches
     max_step_ratio: float = 20.0  # largest / median camera step (e.g. 1.5 for an even capture)
+    # Object videos aim at the object: fail a model whose cameras' axes miss the point they all pass
+    # nearest by more than this median angle (:func:`aim_angle`; .inf = off). Not applied when that
+    # point lies behind most cameras (median >= 90 deg: a room scan, which aims at nothing). Measured
+    # (bench_sfm_checks.py, 2026-12-20, the ladder on): good models 0.3-2.5 deg (48 weakly textured
+    # and 4 default cars; turntables ~0; the Middlebury temple ring's reference poses 0.6), wrong
+    # models that passed every other check 5.7-47 deg but for two 5-6 deg wrong ones at 2.1-2.2:
+    # wrong models passing 3 -> 0, 3 -> 0 and 6 -> 2 on seeds 0-15, 16-31 and 32-47 (the limit was
+    # chosen on the first 32), no good model lost. How far hand-held phone videos stray from the
+    # object has not been measured: an off-centre capture may need a higher limit.
+    max_aim_deg: float = 5.0
     # At a break (a consecutive pair under min_link_ratio), keep the longest unbroken run of
     # registered frames (the others unregistered) instead of failing the sequence; the registered
     # fraction checks then decide. Off by default: on 16 weakly textured cars (bench_sfm_checks.py,
@@ -186,6 +196,7 @@ class SfMResult:
             its ``options``, ``time_s``, ``registered`` / ``n_frames``, ``link_ratio``,
             ``points_per_image``, ``step_ratio``, ``status``, ``reason``); the result is the first
             attempt that passed, else the first attempt (its reason).
+        aim_deg: :func:`aim_angle` of the registered cameras (deg).
         masks: "" when COLMAP saw whole frames, else why it saw the moving object only (e.g.
             ``turntable: 81% of the pixels still``).
     """
@@ -221,6 +232,7 @@ class SfMResult:
     trimmed: list = field(default_factory=list)
     attempts: list = field(default_factory=list)
     masks: str = ""
+    aim_deg: float = float("nan")
 
     @property
     def registered_fraction(self) -> float:
@@ -316,6 +328,33 @@ def _step_ratio(R: np.ndarray, T: np.ndarray, registered: np.ndarray, source_fra
     return float(steps.max() / med) if med > 0 else float("inf")
 
 
+def aim_angle(R: np.ndarray, T: np.ndarray, registered: np.ndarray) -> float:
+    """Median angle (deg) between each registered camera's optical axis and its direction to the
+    point nearest every optical axis (least squares): how well the cameras aim at one point.
+
+    A walk-around aims at the object: the generator's videos 0.6-2.2 deg, the Middlebury temple ring
+    0.6; a room scan has no such point (7-Scenes RedKitchen: 164, the point lies behind the cameras).
+    Written by hand: a small linear solve, sum_i (I - d_i d_i^T) (p - c_i) = 0.
+
+    Args:
+        R: (N, 3, 3), T: (N, 3) world-to-camera; registered: (N,) bool. NaN below 3 cameras.
+    """
+    from vpdr.geometry.transform import camera_centre
+
+    idx = np.flatnonzero(registered)
+    if len(idx) < 3:
+        return float("nan")
+    C, D = camera_centre(R[idx], T[idx]), R[idx, 2]  # row 3 of R: the optical axis in the world
+    P = np.eye(3)[None] - D[:, :, None] * D[:, None, :]  # projectors orthogonal to each axis
+    try:
+        p = np.linalg.solve(P.sum(0), np.einsum("nij,nj->i", P, C))
+    except np.linalg.LinAlgError:  # all axes parallel
+        return float("nan")
+    v = p - C
+    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+    return float(np.degrees(np.median(np.arccos(np.clip((v * D).sum(1), -1.0, 1.0)))))
+
+
 def link_ratio(shared: np.ndarray, inliers: np.ndarray, min_inliers: int) -> tuple[float, int]:
     """Weakest link of a model between consecutive registered frames, and its pair index.
 
@@ -377,6 +416,10 @@ def _diagnose(res: dict, cfg: SfMConfig, log_text: str) -> str:
         a, b = res.get("weakest_link", ("?", "?"))
         reasons.append(f"the model breaks between frames {a} and {b}: they share {lr:.0%} as many 3D points "
                        f"as verified matches (< {cfg.min_link_ratio:.0%}), likely a wrong model")
+    aim = res.get("aim_deg", float("nan"))
+    if k >= 3 and cfg.max_aim_deg < aim < 90.0:  # NaN (all axes parallel) is not judged
+        reasons.append(f"the cameras do not aim at one object: median {aim:.1f} deg between a camera's axis "
+                       f"and the point all axes pass nearest (> {cfg.max_aim_deg:g}), likely a wrong model")
     if k >= 1 and not res["points_per_image"] >= cfg.min_points_per_image:
         reasons.append(f"only {res['points_per_image']:.1f} 3D points per registered image "
                        f"(< {cfg.min_points_per_image}), too little texture")
@@ -458,6 +501,7 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
             "recipe": recipe_name(recipe), "options": recipe, "time_s": float(res.timings.get("total", np.nan)),
             "registered": int(res.registered.sum()), "n_frames": n, "link_ratio": float(res.link_ratio),
             "points_per_image": float(res.points_per_image), "step_ratio": float(res.step_ratio),
+            "aim_deg": float(res.aim_deg),
             "status": res.status, "reason": res.reason})
         first = first or res
         if res.ok:
@@ -649,6 +693,7 @@ def _checked_result(names, d: dict, info: dict, cfg: SfMConfig, source_frames, l
                         where, ", ".join(f"{x} and {y}" for x, y in breaks), b - a, names[idx[a]],
                         names[idx[b - 1]], len(idx), f" (trimmed {', '.join(trimmed)})" if trimmed else "")
     res["step_ratio"] = _step_ratio(res["R"], res["T"], res["registered"], source_frames)
+    res["aim_deg"] = aim_angle(res["R"], res["T"], res["registered"])
     k_reg = int(res["registered"].sum())
     res["points_per_image"] = float(d["n_points3D"][res["registered"]].mean()) if k_reg else 0.0
     reg_names = [names[i] for i in np.flatnonzero(res["registered"])]
@@ -662,7 +707,7 @@ def _checked_result(names, d: dict, info: dict, cfg: SfMConfig, source_frames, l
         n_points3D=d["n_points3D"].astype(np.int64), mean_reprojection_error=float(info["mean_reproj"]),
         n_models=int(info["n_models"]), other_model_sizes=list(info["other_model_sizes"]),
         mapper=cfg.mapper if mapper is None else mapper, matching=info["matching"], n_pairs=int(info["n_pairs"]),
-        step_ratio=res["step_ratio"], points_per_image=res["points_per_image"],
+        step_ratio=res["step_ratio"], points_per_image=res["points_per_image"], aim_deg=res["aim_deg"],
         status="failed" if reason else "ok", reason=reason, timings=dict(info["timings"]), log=log_text,
         model_dir=info.get("model_dir", ""), link_shared=d["link_shared"].astype(np.int64),
         link_inliers=d["link_inliers"].astype(np.int64), link_ratio=res["link_ratio"],

@@ -585,6 +585,18 @@ $defs:
         type: number
         description: largest / median camera step (e.g. 1.5 for an even capture)
         default: 20.0
+      max_aim_deg:
+        type: number
+        description: 'Object videos aim at the object: fail a model whose cameras'' axes miss the point
+          they all pass nearest by more than this median angle (:func:`aim_angle`; .inf = off). Not applied
+          when that point lies behind most cameras (median >= 90 deg: a room scan, which aims at nothing).
+          Measured (bench_sfm_checks.py, 2026-12-20, the ladder on): good models 0.3-2.5 deg (48 weakly
+          textured and 4 default cars; turntables ~0; the Middlebury temple ring''s reference poses 0.6),
+          wrong models that passed every other check 5.7-47 deg but for two 5-6 deg wrong ones at 2.1-2.2:
+          wrong models passing 3 -> 0, 3 -> 0 and 6 -> 2 on seeds 0-15, 16-31 and 32-47 (the limit was
+          chosen on the first 32), no good model lost. How far hand-held phone videos stray from the object
+          has not been measured: an off-centre capture may need a higher limit.'
+        default: 5.0
       split_at_breaks:
         type: boolean
         description: 'At a break (a consecutive pair under min_link_ratio), keep the longest unbroken

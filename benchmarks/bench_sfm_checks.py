@@ -59,7 +59,7 @@ def one(setting: str, seed: int, root: Path, split: bool = False, threads: int =
            "link_ratio": res.link_ratio, "step_ratio": res.step_ratio, "points_per_image": res.points_per_image,
            "breaks": len(res.breaks), "trimmed": len(res.trimmed), "status": res.status, "reason": res.reason,
            "attempts": len(res.attempts), "masks": res.masks, "aim_deg": res.aim_deg,
-           "recipe": next((a["recipe"] for a in res.attempts if a["status"] == "ok"), "") if res.ok else "",
+           "recipe": res.recipe,
            "rot_err_med_deg": float("nan"), "rot_err_max_deg": float("nan")}
     if m.sum() >= 3:
         a = align_poses_sim3(res.R[m], res.T[m], cams["R"][m], cams["T"][m])

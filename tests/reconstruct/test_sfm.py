@@ -585,7 +585,7 @@ def test_longest_unbroken_run_cuts_at_breaks():
 
 
 def test_ladder_recipes_are_checked():
-    with pytest.raises(ValueError, match=r"sfm.ladder\[0\].magic: unknown SfM option"):
+    with pytest.raises(ValueError, match=r"sfm.ladder\[0\].magic: unknown key"):
         run_sfm(".", ".", None, SfMConfig(ladder=[{"magic": 1}]))
     with pytest.raises(ValueError, match=r"ladder\[1\]: a recipe cannot hold a ladder"):
         run_sfm(".", ".", None, SfMConfig(ladder=[{"seed": 1}, {"ladder": []}]))

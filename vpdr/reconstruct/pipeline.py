@@ -134,8 +134,8 @@ def reconstruct_rgb(frames_dir, store_path, work_dir, category: str, sequence: s
              sfm_breaks="; ".join("-".join(b) for b in res.breaks), sfm_trimmed="; ".join(res.trimmed),
              method="colmap", mapper=res.mapper, matching=res.matching, sfm_status=res.status,
              other_model_sizes=list(res.other_model_sizes), timings=res.timings,
-             attempts=len(res.attempts), sfm_recipe=_kept_recipe(res), sfm_masks=res.masks,
-             sfm_attempts=[{k: _json_value(v) for k, v in a.items()} for a in res.attempts])
+             attempts=len(res.attempts), sfm_recipe=res.recipe, sfm_masks=res.masks,
+             sfm_attempts=[_clean(a) for a in res.attempts])
     if not res.ok or reg.sum() < 2:
         q["failure"] = f"SfM failed: {res.reason or 'fewer than 2 frames registered'}"
         log.warning("%s/%s: %s", category, sequence, q["failure"])
@@ -149,17 +149,6 @@ def reconstruct_rgb(frames_dir, store_path, work_dir, category: str, sequence: s
         D_conf=conf.astype(np.float32), images=images[reg], frame_ids=source_frames[reg],
         category=category, sequence=sequence, source="colmap", units="sfm-units", quality=q))
     return q
-
-
-def _kept_recipe(res) -> str:
-    """The ladder recipe of the model that was kept ("" when every attempt failed)."""
-    return next((a["recipe"] for a in res.attempts if a["status"] == "ok"), "") if res.ok else ""
-
-
-def _json_value(v):
-    if isinstance(v, float) and not np.isfinite(v):
-        return None
-    return v.item() if isinstance(v, np.generic) else v
 
 
 def read_depth_frames(seq_dir, source_frames: np.ndarray, shape_hw: tuple[int, int]) -> np.ndarray:

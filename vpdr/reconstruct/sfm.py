@@ -19,7 +19,6 @@ Conventions: poses are world-to-camera, OpenCV axes; ``K`` uses OpenCV pixel cen
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import os
@@ -120,7 +119,7 @@ class SfMConfig:
     # point lies behind most cameras (median >= 90 deg: a room scan, which aims at nothing). Measured
     # (bench_sfm_checks.py, 2026-12-20, the ladder on): good models 0.3-2.5 deg (48 weakly textured
     # and 4 default cars; turntables ~0; the Middlebury temple ring's reference poses 0.6), wrong
-    # models that passed every other check 5.7-47 deg but for two 5-6 deg wrong ones at 2.1-2.2:
+    # models that passed every other check 5.7-111 deg but for two 5-6 deg wrong ones at 2.1-2.2:
     # wrong models passing 3 -> 0, 3 -> 0 and 6 -> 2 on seeds 0-15, 16-31 and 32-47 (the limit was
     # chosen on the first 32), no good model lost. How far hand-held phone videos stray from the
     # object has not been measured: an off-centre capture may need a higher limit.
@@ -145,8 +144,9 @@ class SfMConfig:
     # keeps the first model that passes every check and records every attempt. [] = no retries.
     # Default by measurement (benchmarks/bench_sfm_checks.py --seeds 16, 2026-12-20, estimated
     # intrinsics): COLMAP's incremental mapper with guided matching registers fewer frames than
-    # the global one but its models were right (0.7-1.8 deg median) on 5 of the 10 weakly
-    # textured cars the global model failed; it cannot catch the wrong global models that pass.
+    # the global one but its models were right (0.7-1.7 deg median) on 5 of the 10 weakly
+    # textured cars the global model failed. A ladder only acts on failed models: the wrong ones
+    # that pass the other checks are the aim check's (max_aim_deg).
     # Turntable videos (camera still, the object turning): "auto" detects them (at least
     # `turntable_static_fraction` of the pixels still in 90% of the frames; a walk-around has
     # almost none) and hands COLMAP masks of the moving object, so that the poses are relative to
@@ -195,7 +195,8 @@ class SfMResult:
         attempts: one dict per COLMAP run of the fallback ladder, in order (``recipe`` as text and
             its ``options``, ``time_s``, ``registered`` / ``n_frames``, ``link_ratio``,
             ``points_per_image``, ``step_ratio``, ``status``, ``reason``); the result is the first
-            attempt that passed, else the first attempt (its reason).
+            attempt that passed, else the first attempt (its reason); recipe: the kept attempt's
+            recipe as text ("default" for the first one; "" when every attempt failed).
         aim_deg: :func:`aim_angle` of the registered cameras (deg).
         masks: "" when COLMAP saw whole frames, else why it saw the moving object only (e.g.
             ``turntable: 81% of the pixels still``).
@@ -231,6 +232,7 @@ class SfMResult:
     breaks: list = field(default_factory=list)
     trimmed: list = field(default_factory=list)
     attempts: list = field(default_factory=list)
+    recipe: str = ""
     masks: str = ""
     aim_deg: float = float("nan")
 
@@ -269,11 +271,8 @@ def _check_config(cfg: SfMConfig) -> None:
 
 
 def _recipe_config(cfg: SfMConfig, recipe: dict, where: str = "sfm.ladder") -> SfMConfig:
-    """``cfg`` with the options of one ladder recipe changed (and no ladder of its own)."""
-    fields = {f.name for f in dataclasses.fields(SfMConfig)}
-    for key in recipe:
-        if key not in fields:
-            raise ValueError(f"{where}.{key}: unknown SfM option (known: {', '.join(sorted(fields))})")
+    """``cfg`` with the options of one ladder recipe changed (and no ladder of its own); an unknown
+    option is a ValueError naming ``where.key``."""
     return from_dict(SfMConfig, {**to_dict(cfg), **recipe, "ladder": []}, where)
 
 
@@ -508,6 +507,7 @@ def run_sfm(image_dir, work_dir, K: np.ndarray | None, cfg: SfMConfig | None = N
             break
     out = res if res.ok else first
     out.attempts, out.masks = attempts, masks_note
+    out.recipe = attempts[-1]["recipe"] if res.ok else ""
     if len(attempts) > 1:
         log.info("SfM on %s: %s after %d attempts (%s)", image_dir, out.status, len(attempts),
                  "; ".join(f"{a['recipe']}: {a['status']}" for a in attempts))

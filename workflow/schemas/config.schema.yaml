@@ -592,7 +592,7 @@ $defs:
           when that point lies behind most cameras (median >= 90 deg: a room scan, which aims at nothing).
           Measured (bench_sfm_checks.py, 2026-12-20, the ladder on): good models 0.3-2.5 deg (48 weakly
           textured and 4 default cars; turntables ~0; the Middlebury temple ring''s reference poses 0.6),
-          wrong models that passed every other check 5.7-47 deg but for two 5-6 deg wrong ones at 2.1-2.2:
+          wrong models that passed every other check 5.7-111 deg but for two 5-6 deg wrong ones at 2.1-2.2:
           wrong models passing 3 -> 0, 3 -> 0 and 6 -> 2 on seeds 0-15, 16-31 and 32-47 (the limit was
           chosen on the first 32), no good model lost. How far hand-held phone videos stray from the object
           has not been measured: an off-centre capture may need a higher limit.'
@@ -623,12 +623,12 @@ $defs:
           keeps the first model that passes every check and records every attempt. [] = no retries. Default
           by measurement (benchmarks/bench_sfm_checks.py --seeds 16, 2026-12-20, estimated intrinsics):
           COLMAP''s incremental mapper with guided matching registers fewer frames than the global one
-          but its models were right (0.7-1.8 deg median) on 5 of the 10 weakly textured cars the global
-          model failed; it cannot catch the wrong global models that pass. Turntable videos (camera still,
-          the object turning): "auto" detects them (at least `turntable_static_fraction` of the pixels
-          still in 90% of the frames; a walk-around has almost none) and hands COLMAP masks of the moving
-          object, so that the poses are relative to the object, not the room; "off" never masks, "on"
-          always does (vpdr.reconstruct.masks).'
+          but its models were right (0.7-1.7 deg median) on 5 of the 10 weakly textured cars the global
+          model failed. A ladder only acts on failed models: the wrong ones that pass the other checks
+          are the aim check''s (max_aim_deg). Turntable videos (camera still, the object turning): "auto"
+          detects them (at least `turntable_static_fraction` of the pixels still in 90% of the frames;
+          a walk-around has almost none) and hands COLMAP masks of the moving object, so that the poses
+          are relative to the object, not the room; "off" never masks, "on" always does (vpdr.reconstruct.masks).'
         default: auto
       turntable_static_fraction:
         type: number
@@ -637,12 +637,12 @@ $defs:
           keeps the first model that passes every check and records every attempt. [] = no retries. Default
           by measurement (benchmarks/bench_sfm_checks.py --seeds 16, 2026-12-20, estimated intrinsics):
           COLMAP''s incremental mapper with guided matching registers fewer frames than the global one
-          but its models were right (0.7-1.8 deg median) on 5 of the 10 weakly textured cars the global
-          model failed; it cannot catch the wrong global models that pass. Turntable videos (camera still,
-          the object turning): "auto" detects them (at least `turntable_static_fraction` of the pixels
-          still in 90% of the frames; a walk-around has almost none) and hands COLMAP masks of the moving
-          object, so that the poses are relative to the object, not the room; "off" never masks, "on"
-          always does (vpdr.reconstruct.masks).'
+          but its models were right (0.7-1.7 deg median) on 5 of the 10 weakly textured cars the global
+          model failed. A ladder only acts on failed models: the wrong ones that pass the other checks
+          are the aim check''s (max_aim_deg). Turntable videos (camera still, the object turning): "auto"
+          detects them (at least `turntable_static_fraction` of the pixels still in 90% of the frames;
+          a walk-around has almost none) and hands COLMAP masks of the moving object, so that the poses
+          are relative to the object, not the room; "off" never masks, "on" always does (vpdr.reconstruct.masks).'
         default: 0.25
       mask_threshold:
         type: number

@@ -3,7 +3,8 @@
 Run from the repository root on a finished synthetic run with oracle stores (config/learn.yaml)::
 
     python benchmarks/bench_relative_probe.py --workdir RUN [--category car] [--steps 4000]
-        [--seeds 0] [--out benchmarks/results/relative_probe.csv]
+        [--seeds 0] [--colour rgb|grey] [--hidden 256] [--weight-decay 0] [--dropout 0]
+        [--n-train-sequences N] [--out benchmarks/results/relative_probe.csv]
 
 A cheap stand-in for VpDR-Net's stage 1 (minutes, not 45): frozen ImageNet EfficientNet-Lite0
 features (blocks 10 and 15 average-pooled to 3x3) of 96x128 object crops (the true mask's box
@@ -16,6 +17,13 @@ single images with the rotation fitted on the first half of them (the posest pro
 relative error between frames of *different* held-out sequences (no alignment); and the median
 angle between the rotations that align each training sequence on its own (0 when one frame is
 shared; ~126 deg for random ones).
+
+The head's options are the levers measured for "what makes one frame emerge across instances":
+``--colour grey`` (the crops' luminance only: instance colours hidden), ``--hidden 0`` (a linear
+head), ``--weight-decay`` (AdamW's decoupled decay), ``--dropout`` (on the input features) and
+``--n-train-sequences`` (the first N training sequences only), ``--adversary`` (a classifier of which
+training video a frame is from, on the head's hidden layer behind a gradient reversal) and ``--loss``
+(stage 1's geodesic l_R or its Laplace L_R with a learned confidence instead of the chordal loss).
 """
 
 from __future__ import annotations
@@ -27,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from _bench import cpu_name, write_csv
+from _bench import cpu_name, other_settings, write_csv
 
 from vpdr.data.crops import crop_frame, expand_box, mask_box
 from vpdr.evaluate.testsets import load_single_image
@@ -35,6 +43,7 @@ from vpdr.geometry import geodesic_angle
 from vpdr.geometry.rotation import rotation_6d_to_matrix
 from vpdr.io import open_store
 from vpdr.io import sequence as seqio
+from vpdr.losses.viewpoint import laplace_rotation_nll, rotation_loss
 from vpdr.models.efficientnet import EfficientNetLite0
 
 H, W = 96, 128
@@ -87,12 +96,16 @@ def load_frames(workdir: Path, category: str) -> dict:
 
 
 @torch.no_grad()
-def features(images: np.ndarray) -> torch.Tensor:
-    """(N, D) frozen features of (N, H, W, 3) uint8 crops (eval mode; the model's own input scaling)."""
+def features(images: np.ndarray, colour: str = "rgb") -> torch.Tensor:
+    """(N, D) frozen features of (N, H, W, 3) uint8 crops (eval mode; the model's own input scaling).
+
+    ``colour="grey"``: the crops' luminance (Rec. 601) in all three channels."""
     net = EfficientNetLite0.from_pretrained().eval()
     feats = []
     for b in range(0, len(images), 64):
         x = torch.from_numpy(images[b:b + 64]).permute(0, 3, 1, 2).float() / 255.0
+        if colour == "grey":
+            x = (0.299 * x[:, 0:1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:3]).expand(-1, 3, -1, -1)
         h = net.stem((x - 0.5) / 0.5)
         parts = []
         for i, blk in enumerate(net._blocks):
@@ -110,33 +123,88 @@ def fit_rotation(P: np.ndarray, G: np.ndarray) -> np.ndarray:
     return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
 
 
-def train_head(X: torch.Tensor, d: dict, mode: str, steps: int, seed: int) -> np.ndarray:
-    """Predicted rotations (N, 3, 3) of every frame after training the head on the training split."""
+def make_head(n_in: int, hidden: int, dropout: float, n_out: int = 6) -> torch.nn.Module:
+    """An MLP (two hidden layers of ``hidden``) or, with ``hidden=0``, a linear map to the 6D rotation
+    (and, with ``n_out=7``, a confidence)."""
+    layers = [torch.nn.Dropout(dropout)] if dropout > 0 else []
+    if hidden == 0:
+        return torch.nn.Sequential(*layers, torch.nn.Linear(n_in, n_out))
+    return torch.nn.Sequential(*layers, torch.nn.Linear(n_in, hidden), torch.nn.ReLU(),
+                               torch.nn.Linear(hidden, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, n_out))
+
+
+def pair_loss(Ri, Rj, target, sigma, loss: str) -> torch.Tensor:
+    """Mean loss of predicted relative rotations ``Rj Ri^T`` against ``target`` (B, 3, 3).
+
+    ``chordal``: squared Frobenius distance; ``geodesic``: stage 1's l_R (sqrt 2 x angle);
+    ``laplace``: stage 1's L_R with the pair's summed confidences ``sigma`` (B,)."""
+    R_rel = Rj @ Ri.transpose(1, 2)
+    if loss == "chordal":
+        return ((R_rel - target) ** 2).sum((1, 2)).mean()
+    l_R = rotation_loss(R_rel, target)
+    return (l_R if loss == "geodesic" else laplace_rotation_nll(l_R, sigma)).mean()
+
+
+class _ReverseGradient(torch.autograd.Function):
+    """Identity forward, gradient times -1 backward (Ganin & Lempitsky's gradient reversal; written
+    here because torch has none): the head's hidden layer learns to defeat the sequence classifier."""
+
+    @staticmethod
+    def forward(ctx, x):
+        return x.view_as(x)
+
+    @staticmethod
+    def backward(ctx, g):
+        return -g
+
+
+def train_head(X: torch.Tensor, d: dict, mode: str, steps: int, seed: int, hidden: int = 256,
+               weight_decay: float = 0.0, dropout: float = 0.0, adversary: float = 0.0,
+               loss: str = "chordal") -> np.ndarray:
+    """Predicted rotations (N, 3, 3) of every frame after training the head on the training split.
+
+    ``adversary > 0`` (MLP heads, relative mode): a linear classifier of the training sequence reads the
+    head's last hidden layer through a gradient reversal; its cross-entropy, times ``adversary``, is
+    added to the loss, so the hidden layer is pushed to carry no cue to which video a frame is from."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     tr = np.flatnonzero(d["split"] == 0)
     mu, sd = X[tr].mean(0), X[tr].std(0) + 1e-3
     Xn = (X - mu) / sd
-    head = torch.nn.Sequential(torch.nn.Linear(X.shape[1], 256), torch.nn.ReLU(), torch.nn.Linear(256, 256),
-                               torch.nn.ReLU(), torch.nn.Linear(256, 6))
-    opt = torch.optim.Adam(head.parameters(), lr=1e-3)
+    head = make_head(X.shape[1], hidden, dropout, 7 if loss == "laplace" else 6)
+    if loss == "laplace":  # the confidence starts at stage 1's sigma_init (1.0; sigma_eps 1e-3)
+        with torch.no_grad():
+            head[-1].bias[6] = float(np.log(np.expm1(1.0)))
     R_gt = torch.tensor(d["R_gt"], dtype=torch.float32)
     R_store = torch.tensor(d["R_store"], dtype=torch.float32)
-    by_seq = [tr[d["seq"][tr] == s] for s in np.unique(d["seq"][tr])]
+    train_seqs = np.unique(d["seq"][tr])
+    by_seq = [tr[d["seq"][tr] == s] for s in train_seqs]
+    if adversary > 0 and hidden == 0:
+        raise ValueError("--adversary needs an MLP head (--hidden > 0)")
+    classifier = torch.nn.Linear(hidden, len(train_seqs)) if adversary > 0 else torch.nn.Identity()
+    opt = torch.optim.AdamW([*head.parameters(), *classifier.parameters()], lr=1e-3, weight_decay=weight_decay)
     for _ in range(steps):
         if mode == "supervised":
             idx = rng.choice(tr, 128, replace=False)
-            loss = ((rotation_6d_to_matrix(head(Xn[idx])) - R_gt[idx]) ** 2).sum((1, 2)).mean()
+            total = ((rotation_6d_to_matrix(head(Xn[idx])[:, :6]) - R_gt[idx]) ** 2).sum((1, 2)).mean()
         else:  # 256 pairs of frames of one sequence each: only R_j R_i^T of the stores
-            pairs = np.array([rng.choice(by_seq[s], 2, replace=False) for s in rng.integers(0, len(by_seq), 256)])
-            Ri, Rj = (rotation_6d_to_matrix(head(Xn[pairs[:, k]])) for k in (0, 1))
+            which = rng.integers(0, len(by_seq), 256)
+            pairs = np.array([rng.choice(by_seq[s], 2, replace=False) for s in which])
+            hid = [head[:-1](Xn[pairs[:, k]]) for k in (0, 1)]
+            yi, yj = (head[-1](h) for h in hid)
+            Ri, Rj = rotation_6d_to_matrix(yi[:, :6]), rotation_6d_to_matrix(yj[:, :6])
             target = R_store[pairs[:, 1]] @ R_store[pairs[:, 0]].transpose(1, 2)
-            loss = ((Rj @ Ri.transpose(1, 2) - target) ** 2).sum((1, 2)).mean()
+            sigma = F.softplus(yi[:, 6]) + F.softplus(yj[:, 6]) + 2e-3 if loss == "laplace" else None
+            total = pair_loss(Ri, Rj, target, sigma, loss)
+            if adversary > 0:
+                logits = classifier(_ReverseGradient.apply(torch.cat(hid)))
+                total = total + adversary * F.cross_entropy(logits, torch.from_numpy(np.concatenate([which, which])))
         opt.zero_grad()
-        loss.backward()
+        total.backward()
         opt.step()
+    head.eval()
     with torch.no_grad():
-        return rotation_6d_to_matrix(head(Xn)).double().numpy()
+        return rotation_6d_to_matrix(head(Xn)[:, :6]).double().numpy()
 
 
 def _rel(R: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -182,19 +250,51 @@ def main(argv=None) -> None:
     ap.add_argument("--setting", default="", help="a name for the run's data (a column)")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--colour", choices=("rgb", "grey"), default="rgb")
+    ap.add_argument("--hidden", type=int, default=256, help="hidden width of the MLP head; 0 = linear")
+    ap.add_argument("--weight-decay", type=float, default=0.0)
+    ap.add_argument("--dropout", type=float, default=0.0, help="dropout on the input features")
+    ap.add_argument("--adversary", type=float, default=0.0, help="weight of a sequence classifier on the "
+                    "head's hidden layer behind a gradient reversal (0 = none)")
+    ap.add_argument("--loss", choices=("chordal", "geodesic", "laplace"), default="chordal",
+                    help="relative mode's loss: squared Frobenius, or stage 1's l_R or L_R")
+    ap.add_argument("--n-train-sequences", type=int, default=0, help="the first N training sequences (0 = all)")
+    ap.add_argument("--modes", nargs="+", choices=("relative", "supervised"), default=["relative", "supervised"])
+    ap.add_argument("--cache", type=Path, help="a .pt file keeping the crops' features between runs on one "
+                    "workdir and colour (written when absent)")
     ap.add_argument("--out", default="benchmarks/results/relative_probe.csv")
+    ap.add_argument("--append", action="store_true", help="add the rows to an existing --out (a rerun of "
+                    "one --setting replaces its rows)")
     a = ap.parse_args(argv)
     torch.set_num_threads(2)
     t = time.perf_counter()
     d = load_frames(a.workdir, a.category)
-    X = features(d["images"])
+    if a.cache and a.cache.exists():
+        X = torch.load(a.cache)
+        if len(X) != len(d["images"]):
+            raise ValueError(f"{a.cache}: features of {len(X)} crops, the run has {len(d['images'])}: "
+                             "delete the cache")
+    else:
+        X = features(d["images"], a.colour)
+        if a.cache:
+            torch.save(X, a.cache)
+    if a.n_train_sequences:
+        train_seqs = np.unique(d["seq"][d["split"] == 0])
+        keep = ~((d["split"] == 0) & ~np.isin(d["seq"], train_seqs[:a.n_train_sequences]))
+        d = {k: (v[keep] if k != "test_fit" else v) for k, v in d.items()}
+        X = X[torch.from_numpy(keep)]
     print(f"{len(X)} crops, features {tuple(X.shape)}, {time.perf_counter() - t:.0f} s", flush=True)
-    rows = []
-    for mode in ("relative", "supervised"):
+    rows = other_settings(a.out, a.setting) if a.append else []
+    levers = {"colour": a.colour, "hidden": a.hidden, "weight_decay": a.weight_decay, "dropout": a.dropout,
+              "adversary": a.adversary, "loss": a.loss,
+              "n_train_sequences": len(np.unique(d["seq"][d["split"] == 0]))}
+    for mode in a.modes:
         for seed in a.seeds:
             t = time.perf_counter()
+            P = train_head(X, d, mode, a.steps, seed, a.hidden, a.weight_decay, a.dropout,
+                           a.adversary if mode == "relative" else 0.0, a.loss)
             row = {"category": a.category, "setting": a.setting, "mode": mode, "seed": seed, "steps": a.steps,
-                   **scores(train_head(X, d, mode, a.steps, seed), d),
+                   **levers, **scores(P, d),
                    "seconds": time.perf_counter() - t, "cpu": cpu_name()}
             rows.append(row)
             print(row, flush=True)

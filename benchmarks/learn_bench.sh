@@ -89,3 +89,15 @@ YAML
 "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" --directory "$RUNS/no_scene_cues" "${DATA[@]}" \
     results/models/car/vpdr/stage1.pt
 python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_2000_steps
+# 10. plain paint: the same no-scene-cues videos with the car bodies' large colour patches and blobs
+#     (instance-unique markings) smoothed away, the fine speckles kept (synth.texture_scales); the
+#     frozen-feature probe on both data sets, then VpDR-Net (2000 steps, as step 9) and VPNet
+cat > "$RUNS/plain_paint.yaml" <<'YAML'
+synth: {ambient: 1.0, shadows: false, texture_scales: [0.1, 0.1, 40.0]}
+train: {steps: 2000, augment_warmup: 600, checkpoint_every: 500, background_other: 0.5, background_texture: 0.3, background_flat: 0.2}
+YAML
+"${SMK[@]}" "$ROOT/$RUNS/plain_paint.yaml" --directory "$RUNS/plain_paint" "${DATA[@]}" "${MODELS[@]}"
+python_bench --workdir "$RUNS/plain_paint" --setting plain_paint_2000_steps
+PROBE=(.venv/bin/python benchmarks/bench_relative_probe.py --out "${OUT%generalization.csv}relative_probe.csv" --append)
+"${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --setting no_scene_cues
+"${PROBE[@]}" --workdir "$RUNS/plain_paint" --setting plain_paint

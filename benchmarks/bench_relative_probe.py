@@ -19,7 +19,8 @@ angle between the rotations that align each training sequence on its own (0 when
 shared; ~126 deg for random ones).
 
 The head's options are the levers measured for "what makes one frame emerge across instances":
-``--colour grey`` (the crops' luminance only: instance colours hidden), ``--hidden 0`` (a linear
+``--colour grey`` (the crops' luminance only: instance colours hidden), ``--background flat`` (the
+object alone: every pixel off its true mask mid-grey), ``--hidden 0`` (a linear
 head), ``--weight-decay`` (AdamW's decoupled decay), ``--dropout`` (on the input features) and
 ``--n-train-sequences`` (the first N training sequences only), ``--adversary`` (a classifier of which
 training video a frame is from, on the head's hidden layer behind a gradient reversal) and ``--loss``
@@ -50,11 +51,16 @@ H, W = 96, 128
 FEATURE_BLOCKS = (10, 15)
 
 
-def _crop(image: np.ndarray, K: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    return crop_frame(image, K, expand_box(mask_box(mask), 1.1, H / W), (H, W))["image"]
+def _flat(image: np.ndarray, mask: np.ndarray, background: str) -> np.ndarray:
+    """The image, or with ``background="flat"`` every pixel off the object's true mask mid-grey."""
+    return np.where(mask[..., None], image, np.uint8(128)) if background == "flat" else image
 
 
-def load_frames(workdir: Path, category: str) -> dict:
+def _crop(image: np.ndarray, K: np.ndarray, mask: np.ndarray, background: str = "keep") -> np.ndarray:
+    return crop_frame(_flat(image, mask, background), K, expand_box(mask_box(mask), 1.1, H / W), (H, W))["image"]
+
+
+def load_frames(workdir: Path, category: str, background: str = "keep") -> dict:
     """Crops (N, H, W, 3), true R (N, 3, 3), store R (N, 3, 3; NaN outside training), sequence
     index (N,; -1 for single images) and split (N,; 0 train, 1 held-out, 2 single image)."""
     synth = workdir / "resources" / "synth" / category
@@ -78,14 +84,14 @@ def load_frames(workdir: Path, category: str) -> dict:
             images = np.stack([seqio.read_rgb(f) for f in files])
             K, R_store, frames = gt["K"], np.full_like(gt["R"], np.nan), np.arange(len(files))
         for i, f in enumerate(frames):
-            out["images"].append(_crop(images[i], K[i], masks[f]))
+            out["images"].append(_crop(images[i], K[i], masks[f], background))
             out["R_gt"].append(gt["R"][f])
             out["R_store"].append(R_store[i])
             out["seq"].append(k)
             out["split"].append(0 if name in train else 1)
     ts = load_single_image(synth / "testset")
     for i in range(len(ts.images)):
-        out["images"].append(ts.images[i])
+        out["images"].append(_flat(ts.images[i], ts.masks[i], background))
         out["R_gt"].append(ts.R[i])
         out["R_store"].append(np.full((3, 3), np.nan))
         out["seq"].append(-1)
@@ -251,6 +257,8 @@ def main(argv=None) -> None:
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--colour", choices=("rgb", "grey"), default="rgb")
+    ap.add_argument("--background", choices=("keep", "flat"), default="keep",
+                    help="flat: everything off the object's true mask mid-grey (the object's appearance alone)")
     ap.add_argument("--hidden", type=int, default=256, help="hidden width of the MLP head; 0 = linear")
     ap.add_argument("--weight-decay", type=float, default=0.0)
     ap.add_argument("--dropout", type=float, default=0.0, help="dropout on the input features")
@@ -268,7 +276,7 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     torch.set_num_threads(2)
     t = time.perf_counter()
-    d = load_frames(a.workdir, a.category)
+    d = load_frames(a.workdir, a.category, a.background)
     if a.cache and a.cache.exists():
         X = torch.load(a.cache)
         if len(X) != len(d["images"]):
@@ -285,7 +293,8 @@ def main(argv=None) -> None:
         X = X[torch.from_numpy(keep)]
     print(f"{len(X)} crops, features {tuple(X.shape)}, {time.perf_counter() - t:.0f} s", flush=True)
     rows = other_settings(a.out, a.setting) if a.append else []
-    levers = {"colour": a.colour, "hidden": a.hidden, "weight_decay": a.weight_decay, "dropout": a.dropout,
+    levers = {"colour": a.colour, "background": a.background, "hidden": a.hidden,
+              "weight_decay": a.weight_decay, "dropout": a.dropout,
               "adversary": a.adversary, "loss": a.loss,
               "n_train_sequences": len(np.unique(d["seq"][d["split"] == 0]))}
     for mode in a.modes:

@@ -111,3 +111,44 @@ def test_room_walls_are_not_aligned_with_the_object_frame():
         assert out["depth"][30, 40] == pytest.approx(expected, rel=1e-4)
     phase = np.sort(np.mod(yaws, 90.0))
     assert phase[-1] - phase[0] > 45.0
+
+
+def _off_hue_fraction(rgb: np.ndarray, mask: np.ndarray) -> float:
+    """Share of the object's saturated pixels whose hue is > 0.2 turns from the object's mean hue."""
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL).astype(float)
+    m = mask & (hsv[..., 1] > 90)
+    h = hsv[..., 0][m] / 256.0
+    mean = np.angle(np.mean(np.exp(2j * np.pi * h))) / (2 * np.pi)
+    return float((np.abs((h - mean + 0.5) % 1.0 - 0.5) > 0.2).mean())
+
+
+def test_object_texture_scales_repaint_the_object_alone():
+    """``object_texture_scales`` [0.1, 0.1, 40] smooths away the body's contrasting blobs
+    (instance-unique marks) and keeps its speckles; the room is rendered as before."""
+    K = intrinsics_matrix(200.0, 200.0, 60.0, 45.0)
+    off = {"default": [], "plain": []}
+    for idx in range(5):
+        views = {}
+        for name, scales in (("default", None), ("plain", (0.1, 0.1, 40.0))):
+            cfg = SynthConfig(n_clutter=0, ambient=1.0, shadows=False, object_texture_scales=scales)
+            inst = make_instance_for("car", "train", idx, 1)
+            sc = build_scene(inst, cfg, np.random.default_rng(0), 1.2 * inst.size, 2.0)
+            R, T = look_at(np.array([1.4, -1.1, 0.9]) * inst.size, np.array([0.0, 0.0, 0.25 * inst.size]))
+            views[name] = sc.render(K, R, T, 91, 121)
+            off[name].append(_off_hue_fraction(views[name]["rgb"], views[name]["mask"]))
+        obj = views["default"]["mask"]
+        assert obj.mean() > 0.15
+        np.testing.assert_array_equal(views["plain"]["mask"], obj)
+        np.testing.assert_array_equal(views["plain"]["rgb"][~obj], views["default"]["rgb"][~obj])
+        # the fine speckles stay: the body still varies from pixel to pixel
+        inner = cv2.erode(obj.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+        fine = {k: np.abs(np.diff(v["rgb"].astype(np.float32), axis=1))[inner[:, 1:] & inner[:, :-1]].mean()
+                for k, v in views.items()}
+        assert fine["plain"] > 0.5 * fine["default"], fine
+    # measured: default 0.15-0.32 of the body off its hue (blobs), plain 0 on 4 of 5 (one two-tone car)
+    assert np.median(off["plain"]) < 0.05 and np.median(off["plain"]) < np.median(off["default"]) / 3, off
+
+
+def test_object_texture_scales_are_checked():
+    with pytest.raises(ValueError, match="synth.object_texture_scales"):
+        SynthConfig(object_texture_scales=(1.0, 2.0))

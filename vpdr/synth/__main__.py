@@ -10,6 +10,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import types
 import typing
 
 from vpdr.synth.config import SynthConfig
@@ -28,6 +29,8 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
     hints = typing.get_type_hints(SynthConfig)
     for f in dataclasses.fields(SynthConfig):
         hint = hints[f.name]
+        if typing.get_origin(hint) in (typing.Union, types.UnionType):  # "X | None": the option gives an X
+            hint = next(a for a in typing.get_args(hint) if a is not type(None))
         opt = "--" + f.name.replace("_", "-")
         if typing.get_origin(hint) is tuple:
             args = typing.get_args(hint)

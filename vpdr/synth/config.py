@@ -55,6 +55,10 @@ class SynthConfig:
     rgb_noise_std: float = 1.5  # Gaussian image noise, std in 8-bit grey levels
     texture_scales: tuple[float, float, float] = (3.0, 12.0, 40.0)  # colour noise frequencies (cycles
     #   per object size): large colour patches, blobs, fine speckles; the fine one feeds SIFT
+    object_texture_scales: tuple[float, float, float] | None = None  # the object's own frequencies (None
+    #   = texture_scales); [0.1, 0.1, 40] paints each body one colour with speckles: the large patches
+    #   and blobs are marks unique to an instance, which let each video keep a frame of its own
+    #   (README, the learning bench)
 
     # --- depth sensor (written to depth/*.png; the GT folder keeps the clean depth) -----------
     depth_noise: tuple[float, float, float] = (0.0012, 0.0019, 0.4)  # (a, b, z0): std = a + b (z - z0)^2
@@ -141,6 +145,9 @@ class SynthConfig:
             raise ValueError(f"synth.ambient: expected [0, 1], got {self.ambient}")
         if len(self.texture_scales) != 3:
             raise ValueError(f"synth.texture_scales: expected 3 frequencies, got {self.texture_scales}")
+        if self.object_texture_scales is not None and len(self.object_texture_scales) != 3:
+            raise ValueError(f"synth.object_texture_scales: expected 3 frequencies or null, "
+                             f"got {self.object_texture_scales}")
         if len(self.depth_noise) != 3:
             raise ValueError(f"synth.depth_noise: expected (a, b, z0), got {self.depth_noise}")
         if self.test_crop_margin < 1.0:

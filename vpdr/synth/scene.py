@@ -216,9 +216,8 @@ def build_scene(
     sun_az, sun_el = rng.uniform(0, 2 * np.pi), np.deg2rad(rng.uniform(35, 70))
     sun = np.array([np.cos(sun_el) * np.cos(sun_az), np.cos(sun_el) * np.sin(sun_az), np.sin(sun_el)])
     scene = Scene(inst, sun, cfg.ambient, cfg.shadows)
-    scene.add(
-        "object", inst.vertices, inst.triangles, ObjectTexture(inst, cfg.texture_scales), inst.triangle_part
-    )
+    scales = cfg.texture_scales if cfg.object_texture_scales is None else cfg.object_texture_scales
+    scene.add("object", inst.vertices, inst.triangles, ObjectTexture(inst, scales), inst.triangle_part)
     s = inst.size
     half = (cfg.backdrop_distance if cfg.backdrop else 3.5) * path_radius
     # The room is turned by a random yaw about the object: an axis-aligned square room told every

@@ -302,6 +302,14 @@ $defs:
         - 3.0
         - 12.0
         - 40.0
+      object_texture_scales:
+        type:
+        - array
+        - 'null'
+        description: 'the object''s own frequencies (None = texture_scales); [0.1, 0.1, 40] paints each
+          body one colour with speckles: the large patches and blobs are marks unique to an instance,
+          which let each video keep a frame of its own (README, the learning bench)'
+        default: null
       depth_noise:
         type: array
         description: '(a, b, z0): std = a + b (z - z0)^2 metres, Kinect-v1 axial noise (Nguyen et al.,

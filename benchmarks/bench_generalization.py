@@ -4,7 +4,8 @@ Run from the repository root on the working directory of a finished synthetic DA
 the generator's single-image test set, held-out sequences and object masks)::
 
     python benchmarks/bench_generalization.py --workdir RUN --setting NAME
-        [--categories car chair] [--out benchmarks/results/generalization.csv] [--append]
+        [--categories car chair] [--methods vpdr vpnet_aligned vpnet_supervised]
+        [--out benchmarks/results/generalization.csv] [--append]
 
 For ``vpdr`` (``results/models/<c>/vpdr/stage2.pt``, else ``stage1.pt``), ``vpnet_aligned`` and
 ``vpnet_supervised``, on single images of unseen instances in unseen scenes (T_G fitted on the
@@ -129,16 +130,17 @@ def cross_sequence_pairs(group: np.ndarray, max_pairs: int, rng: np.random.Gener
 
 def category_rows(workdir: Path, category: str, setting: str, frames: int, seed: int,
                   n_train: int | None = None, metric: bool | None = None, n_validation: int = 20,
-                  n_validation_images: int = 200) -> list[dict]:
+                  n_validation_images: int = 200, methods=METHODS) -> list[dict]:
     synth = workdir / "resources" / "synth" / category
     single = load_single_image(synth / "testset")
-    ckpts = {m: checkpoint_path(workdir, category, m) for m in METHODS}
+    ckpts = {m: checkpoint_path(workdir, category, m) for m in methods}
     ckpts = {m: p for m, p in ckpts.items() if p.exists()}
     if not ckpts:
-        raise ValueError(f"{workdir}/results/models/{category}: no checkpoint of {METHODS} (run the DAG first)")
+        raise ValueError(f"{workdir}/results/models/{category}: no checkpoint of {methods} (run the DAG first)")
     names = sorted(p.name for p in (synth / "sequences").iterdir())
-    if "vpdr" in ckpts:  # VpDR-Net checkpoints name their training sequences; VPNet's do not
-        ck = load_checkpoint(ckpts["vpdr"])
+    vpdr_ckpt = checkpoint_path(workdir, category, "vpdr")
+    if vpdr_ckpt.exists():  # VpDR-Net checkpoints name their training sequences; VPNet's do not
+        ck = load_checkpoint(vpdr_ckpt)
         trained = {s.split("/", 1)[1] for s in ck["sequences"]}
         metric = bool(all(ck["metric"]))
     elif n_train is None or metric is None:
@@ -213,7 +215,10 @@ def main(argv=None) -> None:
     ap.add_argument("--frames", type=int, default=50, help="frames per held-out sequence")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/generalization.csv"))
-    ap.add_argument("--append", action="store_true", help="add the rows to an existing --out")
+    ap.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS),
+                    help="the checkpoints to score (those present of these)")
+    ap.add_argument("--append", action="store_true", help="add the rows to an existing --out (rows of the "
+                    "same setting and method are replaced)")
     ap.add_argument("--n-train", type=int, default=None, help="training sequences (read from the VpDR-Net "
                     "checkpoint when there is one)")
     ap.add_argument("--metric", type=int, choices=(0, 1), default=None, help="metric poses (RGBD); read from "
@@ -223,11 +228,13 @@ def main(argv=None) -> None:
     ap.add_argument("--validation-images", type=int, default=200, help="validation single images (half fit "
                     "the alignment T_G, half are scored)")
     a = ap.parse_args(argv)
-    rows = other_settings(a.out, a.setting) if a.append else []
+    rows = []
+    if a.append:  # keep the setting's rows of the methods not scored now
+        rows = [r for r in other_settings(a.out, "") if r["setting"] != a.setting or r["method"] not in a.methods]
     for cat in a.categories:
         rows += category_rows(a.workdir, cat, a.setting, a.frames, a.seed, a.n_train,
                               None if a.metric is None else bool(a.metric), a.validation_instances,
-                              a.validation_images)
+                              a.validation_images, tuple(a.methods))
     write_csv(a.out, rows, COLUMNS)
 
 

@@ -24,7 +24,10 @@ object alone: every pixel off its true mask mid-grey), ``--hidden 0`` (a linear
 head), ``--weight-decay`` (AdamW's decoupled decay), ``--dropout`` (on the input features) and
 ``--n-train-sequences`` (the first N training sequences only), ``--adversary`` (a classifier of which
 training video a frame is from, on the head's hidden layer behind a gradient reversal) and ``--loss``
-(stage 1's geodesic l_R or its Laplace L_R with a learned confidence instead of the chordal loss).
+(stage 1's geodesic l_R or its Laplace L_R with a learned confidence instead of the chordal loss) and
+``--pairs`` (pairs per step; stage 1 takes ``train.batch_size``, 8) and ``--upright`` (a term tying the
+network frame's z axis to the world's up seen from each camera, from the video's own cameras: the
+normal of their path's plane, signed by their image-down axes; videos are filmed upright).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from vpdr.io import open_store
 from vpdr.io import sequence as seqio
 from vpdr.losses.viewpoint import laplace_rotation_nll, rotation_loss
 from vpdr.models.efficientnet import EfficientNetLite0
+from vpdr.reconstruct.fuse import camera_frame_of_path
 
 H, W = 96, 128
 FEATURE_BLOCKS = (10, 15)
@@ -69,7 +73,7 @@ def load_frames(workdir: Path, category: str, background: str = "keep") -> dict:
     if not train:
         raise ValueError(f"{stores}: no oracle stores (run config/learn.yaml's DAG first)")
     held = sorted(p.name for p in (synth / "sequences").iterdir() if p.name not in train)
-    out = {k: [] for k in ("images", "R_gt", "R_store", "seq", "split")}
+    out = {k: [] for k in ("images", "R_gt", "R_store", "up_store", "seq", "split")}
     for k, name in enumerate(train + held):
         gt = seqio.read_cameras(synth / "ground_truth" / name / seqio.CAMERAS)
         with np.load(synth / "ground_truth" / name / seqio.FRAMES) as z:
@@ -79,14 +83,19 @@ def load_frames(workdir: Path, category: str, background: str = "keep") -> dict:
             p = s.poses()
             images, K, R_store = s["images"][...], p["K"], p["R"]
             frames = p["frame_ids"]
+            # the world's up seen from each camera (gauge-free): the path's plane normal, signed
+            # against the cameras' image-down axes (videos are filmed upright)
+            up_cam = R_store @ camera_frame_of_path(R_store, p["T"])["up"]
         else:
             files = seqio.list_frames(synth / "sequences" / name / seqio.RGB_DIR)
             images = np.stack([seqio.read_rgb(f) for f in files])
             K, R_store, frames = gt["K"], np.full_like(gt["R"], np.nan), np.arange(len(files))
+            up_cam = np.full((len(files), 3), np.nan)
         for i, f in enumerate(frames):
             out["images"].append(_crop(images[i], K[i], masks[f], background))
             out["R_gt"].append(gt["R"][f])
             out["R_store"].append(R_store[i])
+            out["up_store"].append(up_cam[i])
             out["seq"].append(k)
             out["split"].append(0 if name in train else 1)
     ts = load_single_image(synth / "testset")
@@ -94,6 +103,7 @@ def load_frames(workdir: Path, category: str, background: str = "keep") -> dict:
         out["images"].append(_flat(ts.images[i], ts.masks[i], background))
         out["R_gt"].append(ts.R[i])
         out["R_store"].append(np.full((3, 3), np.nan))
+        out["up_store"].append(np.full(3, np.nan))
         out["seq"].append(-1)
         out["split"].append(2)
     d = {k: np.asarray(v) for k, v in out.items()}
@@ -102,10 +112,11 @@ def load_frames(workdir: Path, category: str, background: str = "keep") -> dict:
 
 
 @torch.no_grad()
-def features(images: np.ndarray, colour: str = "rgb") -> torch.Tensor:
+def features(images: np.ndarray, colour: str = "rgb", grid: int = 3) -> torch.Tensor:
     """(N, D) frozen features of (N, H, W, 3) uint8 crops (eval mode; the model's own input scaling).
 
-    ``colour="grey"``: the crops' luminance (Rec. 601) in all three channels."""
+    ``colour="grey"``: the crops' luminance (Rec. 601) in all three channels. ``grid``: each block's map
+    average-pooled to grid x grid cells (1 = global average pooling, what stage 1's head ends with)."""
     net = EfficientNetLite0.from_pretrained().eval()
     feats = []
     for b in range(0, len(images), 64):
@@ -117,7 +128,7 @@ def features(images: np.ndarray, colour: str = "rgb") -> torch.Tensor:
         for i, blk in enumerate(net._blocks):
             h = blk(h)
             if i in FEATURE_BLOCKS:
-                parts.append(F.adaptive_avg_pool2d(h, 3).flatten(1))
+                parts.append(F.adaptive_avg_pool2d(h, grid).flatten(1))
         feats.append(torch.cat(parts, 1))
     return torch.cat(feats)
 
@@ -166,7 +177,7 @@ class _ReverseGradient(torch.autograd.Function):
 
 def train_head(X: torch.Tensor, d: dict, mode: str, steps: int, seed: int, hidden: int = 256,
                weight_decay: float = 0.0, dropout: float = 0.0, adversary: float = 0.0,
-               loss: str = "chordal") -> np.ndarray:
+               loss: str = "chordal", pairs_per_step: int = 256, upright: float = 0.0) -> np.ndarray:
     """Predicted rotations (N, 3, 3) of every frame after training the head on the training split.
 
     ``adversary > 0`` (MLP heads, relative mode): a linear classifier of the training sequence reads the
@@ -183,6 +194,7 @@ def train_head(X: torch.Tensor, d: dict, mode: str, steps: int, seed: int, hidde
             head[-1].bias[6] = float(np.log(np.expm1(1.0)))
     R_gt = torch.tensor(d["R_gt"], dtype=torch.float32)
     R_store = torch.tensor(d["R_store"], dtype=torch.float32)
+    up_store = torch.tensor(d["up_store"], dtype=torch.float32)
     train_seqs = np.unique(d["seq"][tr])
     by_seq = [tr[d["seq"][tr] == s] for s in train_seqs]
     if adversary > 0 and hidden == 0:
@@ -194,7 +206,7 @@ def train_head(X: torch.Tensor, d: dict, mode: str, steps: int, seed: int, hidde
             idx = rng.choice(tr, 128, replace=False)
             total = ((rotation_6d_to_matrix(head(Xn[idx])[:, :6]) - R_gt[idx]) ** 2).sum((1, 2)).mean()
         else:  # 256 pairs of frames of one sequence each: only R_j R_i^T of the stores
-            which = rng.integers(0, len(by_seq), 256)
+            which = rng.integers(0, len(by_seq), pairs_per_step)
             pairs = np.array([rng.choice(by_seq[s], 2, replace=False) for s in which])
             hid = [head[:-1](Xn[pairs[:, k]]) for k in (0, 1)]
             yi, yj = (head[-1](h) for h in hid)
@@ -202,6 +214,10 @@ def train_head(X: torch.Tensor, d: dict, mode: str, steps: int, seed: int, hidde
             target = R_store[pairs[:, 1]] @ R_store[pairs[:, 0]].transpose(1, 2)
             sigma = F.softplus(yi[:, 6]) + F.softplus(yj[:, 6]) + 2e-3 if loss == "laplace" else None
             total = pair_loss(Ri, Rj, target, sigma, loss)
+            if upright > 0:  # the network frame's z axis is the world's up seen from the camera
+                both = np.concatenate([pairs[:, 0], pairs[:, 1]])
+                z = torch.cat([Ri, Rj])[:, :, 2]
+                total = total + upright * ((z - up_store[both]) ** 2).sum(1).mean()
             if adversary > 0:
                 logits = classifier(_ReverseGradient.apply(torch.cat(hid)))
                 total = total + adversary * F.cross_entropy(logits, torch.from_numpy(np.concatenate([which, which])))
@@ -238,6 +254,9 @@ def scores(P: np.ndarray, d: dict) -> dict:
     gauges = [fit_rotation(P[seq == s], G[seq == s]) for s in np.unique(seq[tr])]
     a, b = np.triu_indices(len(gauges), 1)
     gauges = np.stack(gauges)
+    def flips(idx):  # share of frames > 150 deg off after the training frames' rotation: turned round
+        return float(np.mean(np.degrees(geodesic_angle(P[idx], G[idx] @ Q)) > 150.0))
+
     return {
         "train_pairs_rel": med(_rel(P, i, j), _rel(G, i, j)),
         "train_abs": med(P[tr], G[tr] @ Q), "heldout_abs": med(P[ho], G[ho] @ Q),
@@ -245,6 +264,7 @@ def scores(P: np.ndarray, d: dict) -> dict:
         "single_image_abs_half_fit": med(P[scored], G[scored] @ fit_rotation(P[fit], G[fit])),
         "heldout_cross_sequence_rel": med(_rel(P, hi, hj), _rel(G, hi, hj)),
         "gauge_spread": med(gauges[a], gauges[b]),
+        "train_flip_rate": flips(tr), "heldout_flip_rate": flips(ho), "single_image_flip_rate": flips(te),
         "n_train_frames": len(tr), "n_heldout_frames": len(ho), "n_single_images": len(te),
     }
 
@@ -259,6 +279,7 @@ def main(argv=None) -> None:
     ap.add_argument("--colour", choices=("rgb", "grey"), default="rgb")
     ap.add_argument("--background", choices=("keep", "flat"), default="keep",
                     help="flat: everything off the object's true mask mid-grey (the object's appearance alone)")
+    ap.add_argument("--grid", type=int, default=3, help="features pooled to grid x grid cells (1 = global)")
     ap.add_argument("--hidden", type=int, default=256, help="hidden width of the MLP head; 0 = linear")
     ap.add_argument("--weight-decay", type=float, default=0.0)
     ap.add_argument("--dropout", type=float, default=0.0, help="dropout on the input features")
@@ -266,6 +287,9 @@ def main(argv=None) -> None:
                     "head's hidden layer behind a gradient reversal (0 = none)")
     ap.add_argument("--loss", choices=("chordal", "geodesic", "laplace"), default="chordal",
                     help="relative mode's loss: squared Frobenius, or stage 1's l_R or L_R")
+    ap.add_argument("--pairs", type=int, default=256, help="relative mode's pairs per step (stage 1: batch_size)")
+    ap.add_argument("--upright", type=float, default=0.0, help="weight of the up-direction term (relative "
+                    "mode): R_hat e_z against the video's own up seen from the camera (0 = none)")
     ap.add_argument("--n-train-sequences", type=int, default=0, help="the first N training sequences (0 = all)")
     ap.add_argument("--modes", nargs="+", choices=("relative", "supervised"), default=["relative", "supervised"])
     ap.add_argument("--cache", type=Path, help="a .pt file keeping the crops' features between runs on one "
@@ -283,7 +307,7 @@ def main(argv=None) -> None:
             raise ValueError(f"{a.cache}: features of {len(X)} crops, the run has {len(d['images'])}: "
                              "delete the cache")
     else:
-        X = features(d["images"], a.colour)
+        X = features(d["images"], a.colour, a.grid)
         if a.cache:
             torch.save(X, a.cache)
     if a.n_train_sequences:
@@ -293,15 +317,15 @@ def main(argv=None) -> None:
         X = X[torch.from_numpy(keep)]
     print(f"{len(X)} crops, features {tuple(X.shape)}, {time.perf_counter() - t:.0f} s", flush=True)
     rows = other_settings(a.out, a.setting) if a.append else []
-    levers = {"colour": a.colour, "background": a.background, "hidden": a.hidden,
+    levers = {"colour": a.colour, "background": a.background, "grid": a.grid, "hidden": a.hidden,
               "weight_decay": a.weight_decay, "dropout": a.dropout,
-              "adversary": a.adversary, "loss": a.loss,
+              "adversary": a.adversary, "loss": a.loss, "pairs": a.pairs, "upright": a.upright,
               "n_train_sequences": len(np.unique(d["seq"][d["split"] == 0]))}
     for mode in a.modes:
         for seed in a.seeds:
             t = time.perf_counter()
             P = train_head(X, d, mode, a.steps, seed, a.hidden, a.weight_decay, a.dropout,
-                           a.adversary if mode == "relative" else 0.0, a.loss)
+                           a.adversary if mode == "relative" else 0.0, a.loss, a.pairs, a.upright)
             row = {"category": a.category, "setting": a.setting, "mode": mode, "seed": seed, "steps": a.steps,
                    **levers, **scores(P, d),
                    "seconds": time.perf_counter() - t, "cpu": cpu_name()}

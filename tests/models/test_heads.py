@@ -62,6 +62,26 @@ def test_viewpoint_head_outputs_rotations_and_positive_sigmas(rotation, make_con
     torch.testing.assert_close(out["sigma_R"], torch.full((3,), cfg.sigma_init))
 
 
+def test_viewpoint_head_grid_pooling_sees_where_things_are(make_config):
+    """vp_pool 1 (the paper) averages the last map away; a 3x3 grid tells a feature on the left of
+    the crop from the same feature on the right (a car facing left or right)."""
+    x = torch.zeros(2, 16, 24, 24)
+    x[0, :, :, :8] = 1.0  # the same blob, left ...
+    x[1, :, :, -8:] = 1.0  # ... and right
+    outs = {}
+    for pool in (1, 3):
+        torch.manual_seed(0)
+        head = ViewpointHead(make_config(vp_pool=pool)).eval()
+        assert head.fc.in_features == 16 * pool**2
+        with torch.no_grad():
+            head.blocks = torch.nn.Identity()  # the pooling alone
+            outs[pool] = head(x)["rot_raw"]
+    torch.testing.assert_close(outs[1][0], outs[1][1])
+    assert (outs[3][0] - outs[3][1]).abs().max() > 1e-3
+    with pytest.raises(ValueError, match="vp_pool"):
+        make_config(vp_pool=0)
+
+
 @pytest.mark.parametrize("H, W", [(32, 40), (30, 38)])
 def test_depth_head_full_resolution_positive(H, W, make_config):
     cfg = make_config(height=H, width=W, hc_size=(8, 10), depth_dropout=0.5)

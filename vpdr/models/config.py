@@ -71,6 +71,12 @@ class ModelConfig:
     # --- Phi_vp ---
     vp_channels: tuple[int, int, int] = (64, 128, 128)
     """Output channels of the 3 modified 3x3 downsampling residual blocks (our choice)."""
+    vp_pool: int = 1
+    """Phi_vp's last map is average-pooled to vp_pool x vp_pool cells before its linear layer: 1 =
+    global average pooling (the paper). A grid keeps where things are in the crop (a car's front is
+    left or right): on frozen ImageNet features of the learning bench, the relative loss fits its
+    pairs to 6.6 deg with a 3x3 grid and 14.4 deg with global pooling, and the grid's frames are
+    shared across sequences up to turns (benchmarks/bench_relative_probe.py --grid)."""
     rotation: str = "6d"
     """Rotation parametrization of R_hat: "6d" (Zhou et al. 2019, continuous; recommended) or "quat"."""
     sigma_eps: float = 1e-3
@@ -133,6 +139,8 @@ class ModelConfig:
             raise ValueError(f"ModelConfig.blocks: expected 3 positive counts, got {self.blocks}")
         if len(self.vp_channels) != 3:
             raise ValueError(f"ModelConfig.vp_channels: expected 3 widths, got {self.vp_channels}")
+        if self.vp_pool < 1:
+            raise ValueError(f"ModelConfig.vp_pool: expected >= 1 cells per side, got {self.vp_pool}")
         if self.height < 16 or self.width < 16:
             raise ValueError(f"ModelConfig: input must be at least 16x16, got {self.height}x{self.width}")
         lo, hi = self.pcl_points_train

@@ -62,7 +62,8 @@ class VpDownBlock(nn.Module):
 
 
 class ViewpointHead(nn.Module):
-    """Phi_vp after the HC: 3 VpDownBlocks -> global average pooling -> linear -> pose and sigmas.
+    """Phi_vp after the HC: 3 VpDownBlocks -> global average pooling (or a ``vp_pool`` grid) -> linear
+    -> pose and sigmas.
 
     Returns a dict: ``R`` (B, 3, 3) world-to-camera rotation of the global frame, ``T`` (B, 3)
     translation (network units), ``sigma_R`` (B,) and ``sigma_T`` (B,) > 0 (softplus + eps),
@@ -77,7 +78,8 @@ class ViewpointHead(nn.Module):
         self.rotation = config.rotation
         self.rot_dim = 6 if config.rotation == "6d" else 4
         self.eps = config.sigma_eps
-        self.fc = nn.Linear(c[-1], self.rot_dim + 3 + 2)
+        self.pool = config.vp_pool
+        self.fc = nn.Linear(c[-1] * self.pool**2, self.rot_dim + 3 + 2)
         with torch.no_grad():
             b = self.fc.bias
             b.zero_()
@@ -88,7 +90,10 @@ class ViewpointHead(nn.Module):
             b[-2:] = inverse_softplus(config.sigma_init - self.eps)
 
     def forward(self, hc: torch.Tensor) -> dict[str, torch.Tensor]:
-        y = self.fc(self.blocks(hc).mean(dim=(-2, -1)))
+        z = self.blocks(hc)
+        # 1 cell: global average pooling (the paper); a grid keeps the layout (ModelConfig.vp_pool)
+        z = z.mean(dim=(-2, -1)) if self.pool == 1 else F.adaptive_avg_pool2d(z, self.pool).flatten(1)
+        y = self.fc(z)
         rot = y[:, : self.rot_dim]
         if self.rot_dim == 6:
             R = rotation_6d_to_matrix(rot)

@@ -316,7 +316,7 @@ def main(argv=None) -> None:
         d = {k: (v[keep] if k != "test_fit" else v) for k, v in d.items()}
         X = X[torch.from_numpy(keep)]
     print(f"{len(X)} crops, features {tuple(X.shape)}, {time.perf_counter() - t:.0f} s", flush=True)
-    rows = other_settings(a.out, a.setting) if a.append else []
+    rows = []
     levers = {"colour": a.colour, "background": a.background, "grid": a.grid, "hidden": a.hidden,
               "weight_decay": a.weight_decay, "dropout": a.dropout,
               "adversary": a.adversary, "loss": a.loss, "pairs": a.pairs, "upright": a.upright,
@@ -331,7 +331,8 @@ def main(argv=None) -> None:
                    "seconds": time.perf_counter() - t, "cpu": cpu_name()}
             rows.append(row)
             print(row, flush=True)
-    write_csv(a.out, rows)
+    # read at the end: a run started meanwhile on the same --out keeps its rows
+    write_csv(a.out, (other_settings(a.out, a.setting) if a.append else []) + rows)
 
 
 if __name__ == "__main__":

@@ -89,15 +89,37 @@ YAML
 "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" --directory "$RUNS/no_scene_cues" "${DATA[@]}" \
     results/models/car/vpdr/stage1.pt
 python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_2000_steps
-# 10. plain paint: the same no-scene-cues videos with the car bodies' large colour patches and blobs
-#     (instance-unique markings) smoothed away, the fine speckles kept (synth.texture_scales); the
-#     frozen-feature probe on both data sets, then VpDR-Net (2000 steps, as step 9) and VPNet
+# 10. what makes one frame emerge across instances, on frozen features (bench_relative_probe.py,
+#     minutes per row): the levers on the no-scene-cues data, then plain paint: the same videos with
+#     the car bodies' large colour patches and blobs (marks unique to an instance) smoothed away,
+#     fine speckles kept (synth.texture_scales, which also smooths the room), with VPNet and VpDR-Net
+PROBE=(.venv/bin/python benchmarks/bench_relative_probe.py --out "${OUT%generalization.csv}relative_probe.csv" --append)
+P9=("${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --cache "$RUNS/no_scene_cues/probe_features.pt")
+"${P9[@]}" --setting no_scene_cues
+"${P9[@]}" --setting no_scene_cues_wd0.1 --modes relative --weight-decay 0.1
+"${P9[@]}" --setting no_scene_cues_adversary0.1 --modes relative --adversary 0.1
+for s in 0 1; do "${P9[@]}" --setting "no_scene_cues_laplace_seed$s" --modes relative --loss laplace --seeds $s; done
+"${P9[@]}" --setting no_scene_cues_chordal_seed1 --modes relative --seeds 1
+"${P9[@]}" --setting no_scene_cues_laplace_8pairs --modes relative --loss laplace --pairs 8 --steps 2000
+"${P9[@]}" --setting no_scene_cues_laplace_8pairs_upright --modes relative --loss laplace --pairs 8 --steps 2000 \
+    --upright 1.0
+"${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_laplace_8pairs_global_pool --modes relative \
+    --loss laplace --pairs 8 --steps 2000 --grid 1
 cat > "$RUNS/plain_paint.yaml" <<'YAML'
 synth: {ambient: 1.0, shadows: false, texture_scales: [0.1, 0.1, 40.0]}
 train: {steps: 2000, augment_warmup: 600, checkpoint_every: 500, background_other: 0.5, background_texture: 0.3, background_flat: 0.2}
 YAML
 "${SMK[@]}" "$ROOT/$RUNS/plain_paint.yaml" --directory "$RUNS/plain_paint" "${DATA[@]}" "${MODELS[@]}"
-python_bench --workdir "$RUNS/plain_paint" --setting plain_paint_2000_steps
-PROBE=(.venv/bin/python benchmarks/bench_relative_probe.py --out "${OUT%generalization.csv}relative_probe.csv" --append)
-"${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --setting no_scene_cues
-"${PROBE[@]}" --workdir "$RUNS/plain_paint" --setting plain_paint
+python_bench --workdir "$RUNS/plain_paint" --setting plain_paint_no_scene_cues
+P10=("${PROBE[@]}" --workdir "$RUNS/plain_paint" --cache "$RUNS/plain_paint/probe_features.pt")
+"${P10[@]}" --setting plain_paint
+"${P10[@]}" --setting plain_paint_laplace --modes relative --loss laplace
+# 11. VpDR-Net with the probe's head: Phi_vp pooled to a 3x3 grid (model.vp_pool), frozen trunk,
+#     on a copy of the no-scene-cues data of step 9
+mkdir -p "$RUNS/grid_frozen/results"
+cp -r "$RUNS/no_scene_cues/resources" "$RUNS/grid_frozen/"
+cp -r "$RUNS/no_scene_cues/results/stores" "$RUNS/no_scene_cues/results/oracle_clouds" "$RUNS/grid_frozen/results/"
+printf 'model: {vp_pool: 3}\ntrain: {trunk_lr_scale: 0.0, freeze_trunk_bn: true}\n' > "$RUNS/grid_frozen.yaml"
+"${SMK[@]}" --rerun-triggers mtime "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/grid_frozen.yaml" \
+    --directory "$RUNS/grid_frozen" results/models/car/vpdr/stage1.pt
+python_bench --workdir "$RUNS/grid_frozen" --setting no_scene_cues_grid_head_frozen_2000_steps --methods vpdr

@@ -177,7 +177,8 @@ class _ReverseGradient(torch.autograd.Function):
 
 def train_head(X: torch.Tensor, d: dict, mode: str, steps: int, seed: int, hidden: int = 256,
                weight_decay: float = 0.0, dropout: float = 0.0, adversary: float = 0.0,
-               loss: str = "chordal", pairs_per_step: int = 256, upright: float = 0.0) -> np.ndarray:
+               loss: str = "chordal", pairs_per_step: int = 256, upright: float = 0.0,
+               optimizer: str = "adam") -> np.ndarray:
     """Predicted rotations (N, 3, 3) of every frame after training the head on the training split.
 
     ``adversary > 0`` (MLP heads, relative mode): a linear classifier of the training sequence reads the
@@ -200,7 +201,11 @@ def train_head(X: torch.Tensor, d: dict, mode: str, steps: int, seed: int, hidde
     if adversary > 0 and hidden == 0:
         raise ValueError("--adversary needs an MLP head (--hidden > 0)")
     classifier = torch.nn.Linear(hidden, len(train_seqs)) if adversary > 0 else torch.nn.Identity()
-    opt = torch.optim.AdamW([*head.parameters(), *classifier.parameters()], lr=1e-3, weight_decay=weight_decay)
+    params = [*head.parameters(), *classifier.parameters()]
+    if optimizer == "sgd":  # stage 1's (the paper's): SGD lr 0.01, momentum 0.9
+        opt = torch.optim.SGD(params, lr=0.01, momentum=0.9, weight_decay=weight_decay)
+    else:
+        opt = torch.optim.AdamW(params, lr=1e-3, weight_decay=weight_decay)
     for _ in range(steps):
         if mode == "supervised":
             idx = rng.choice(tr, 128, replace=False)
@@ -290,6 +295,8 @@ def main(argv=None) -> None:
     ap.add_argument("--pairs", type=int, default=256, help="relative mode's pairs per step (stage 1: batch_size)")
     ap.add_argument("--upright", type=float, default=0.0, help="weight of the up-direction term (relative "
                     "mode): R_hat e_z against the video's own up seen from the camera (0 = none)")
+    ap.add_argument("--optimizer", choices=("adam", "sgd"), default="adam",
+                    help="AdamW lr 1e-3, or stage 1's SGD lr 0.01 momentum 0.9")
     ap.add_argument("--n-train-sequences", type=int, default=0, help="the first N training sequences (0 = all)")
     ap.add_argument("--modes", nargs="+", choices=("relative", "supervised"), default=["relative", "supervised"])
     ap.add_argument("--cache", type=Path, help="a .pt file keeping the crops' features between runs on one "
@@ -320,12 +327,13 @@ def main(argv=None) -> None:
     levers = {"colour": a.colour, "background": a.background, "grid": a.grid, "hidden": a.hidden,
               "weight_decay": a.weight_decay, "dropout": a.dropout,
               "adversary": a.adversary, "loss": a.loss, "pairs": a.pairs, "upright": a.upright,
+              "optimizer": a.optimizer,
               "n_train_sequences": len(np.unique(d["seq"][d["split"] == 0]))}
     for mode in a.modes:
         for seed in a.seeds:
             t = time.perf_counter()
             P = train_head(X, d, mode, a.steps, seed, a.hidden, a.weight_decay, a.dropout,
-                           a.adversary if mode == "relative" else 0.0, a.loss, a.pairs, a.upright)
+                           a.adversary if mode == "relative" else 0.0, a.loss, a.pairs, a.upright, a.optimizer)
             row = {"category": a.category, "setting": a.setting, "mode": mode, "seed": seed, "steps": a.steps,
                    **levers, **scores(P, d),
                    "seconds": time.perf_counter() - t, "cpu": cpu_name()}

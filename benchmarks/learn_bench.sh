@@ -100,7 +100,10 @@ P9=("${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --cache "$RUNS/no_scene_cues/p
 "${P9[@]}" --setting no_scene_cues_adversary0.1 --modes relative --adversary 0.1
 for s in 0 1; do "${P9[@]}" --setting "no_scene_cues_laplace_seed$s" --modes relative --loss laplace --seeds $s; done
 "${P9[@]}" --setting no_scene_cues_chordal_seed1 --modes relative --seeds 1
+"${P9[@]}" --setting no_scene_cues_geodesic --modes relative --loss geodesic
 "${P9[@]}" --setting no_scene_cues_laplace_8pairs --modes relative --loss laplace --pairs 8 --steps 2000
+"${P9[@]}" --setting no_scene_cues_laplace_8pairs_sgd --modes relative --loss laplace --pairs 8 --steps 2000 \
+    --optimizer sgd
 "${P9[@]}" --setting no_scene_cues_laplace_8pairs_upright --modes relative --loss laplace --pairs 8 --steps 2000 \
     --upright 1.0
 "${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_laplace_8pairs_global_pool --modes relative \

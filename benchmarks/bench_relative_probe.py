@@ -112,7 +112,7 @@ def load_frames(workdir: Path, category: str, background: str = "keep") -> dict:
 
 
 @torch.no_grad()
-def features(images: np.ndarray, colour: str = "rgb", grid: int = 3) -> torch.Tensor:
+def features(images: np.ndarray, colour: str = "rgb", grid: int = 3, blocks=FEATURE_BLOCKS) -> torch.Tensor:
     """(N, D) frozen features of (N, H, W, 3) uint8 crops (eval mode; the model's own input scaling).
 
     ``colour="grey"``: the crops' luminance (Rec. 601) in all three channels. ``grid``: each block's map
@@ -127,7 +127,7 @@ def features(images: np.ndarray, colour: str = "rgb", grid: int = 3) -> torch.Te
         parts = []
         for i, blk in enumerate(net._blocks):
             h = blk(h)
-            if i in FEATURE_BLOCKS:
+            if i in blocks:
                 parts.append(F.adaptive_avg_pool2d(h, grid).flatten(1))
         feats.append(torch.cat(parts, 1))
     return torch.cat(feats)
@@ -285,6 +285,9 @@ def main(argv=None) -> None:
     ap.add_argument("--background", choices=("keep", "flat"), default="keep",
                     help="flat: everything off the object's true mask mid-grey (the object's appearance alone)")
     ap.add_argument("--grid", type=int, default=3, help="features pooled to grid x grid cells (1 = global)")
+    ap.add_argument("--blocks", type=int, nargs="+", default=list(FEATURE_BLOCKS),
+                    help="EfficientNet blocks whose maps are the features (10: last of the stride-16 stage, the "
+                    "deepest in stage 1's hypercolumn; 15: the last, stride 32)")
     ap.add_argument("--hidden", type=int, default=256, help="hidden width of the MLP head; 0 = linear")
     ap.add_argument("--weight-decay", type=float, default=0.0)
     ap.add_argument("--dropout", type=float, default=0.0, help="dropout on the input features")
@@ -314,7 +317,7 @@ def main(argv=None) -> None:
             raise ValueError(f"{a.cache}: features of {len(X)} crops, the run has {len(d['images'])}: "
                              "delete the cache")
     else:
-        X = features(d["images"], a.colour, a.grid)
+        X = features(d["images"], a.colour, a.grid, tuple(a.blocks))
         if a.cache:
             torch.save(X, a.cache)
     if a.n_train_sequences:
@@ -324,7 +327,8 @@ def main(argv=None) -> None:
         X = X[torch.from_numpy(keep)]
     print(f"{len(X)} crops, features {tuple(X.shape)}, {time.perf_counter() - t:.0f} s", flush=True)
     rows = []
-    levers = {"colour": a.colour, "background": a.background, "grid": a.grid, "hidden": a.hidden,
+    levers = {"colour": a.colour, "background": a.background, "grid": a.grid,
+              "blocks": "+".join(map(str, a.blocks)), "hidden": a.hidden,
               "weight_decay": a.weight_decay, "dropout": a.dropout,
               "adversary": a.adversary, "loss": a.loss, "pairs": a.pairs, "upright": a.upright,
               "optimizer": a.optimizer,

@@ -108,6 +108,8 @@ for s in 0 1; do "${P9[@]}" --setting "no_scene_cues_laplace_seed$s" --modes rel
     --upright 1.0
 "${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_laplace_8pairs_global_pool --modes relative \
     --loss laplace --pairs 8 --steps 2000 --grid 1
+"${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_laplace_8pairs_block10 --modes relative \
+    --loss laplace --pairs 8 --steps 2000 --blocks 10
 cat > "$RUNS/plain_paint.yaml" <<'YAML'
 synth: {ambient: 1.0, shadows: false, texture_scales: [0.1, 0.1, 40.0]}
 train: {steps: 2000, augment_warmup: 600, checkpoint_every: 500, background_other: 0.5, background_texture: 0.3, background_flat: 0.2}
@@ -125,4 +127,10 @@ cp -r "$RUNS/no_scene_cues/results/stores" "$RUNS/no_scene_cues/results/oracle_c
 printf 'model: {vp_pool: 3}\ntrain: {trunk_lr_scale: 0.0, freeze_trunk_bn: true}\n' > "$RUNS/grid_frozen.yaml"
 "${SMK[@]}" --rerun-triggers mtime "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/grid_frozen.yaml" \
     --directory "$RUNS/grid_frozen" results/models/car/vpdr/stage1.pt
-python_bench --workdir "$RUNS/grid_frozen" --setting no_scene_cues_grid_head_frozen_2000_steps --methods vpdr
+#     (stopped at step 880 on the plateau: the loss CSV is what was read), then the same with Adam, 1000 steps
+printf 'model: {vp_pool: 3}\ntrain: {trunk_lr_scale: 0.0, freeze_trunk_bn: true, optimizer: adam, lr: 0.001, steps: 1000, augment_warmup: 300, checkpoint_every: 250}\n' \
+    > "$RUNS/grid_frozen_adam.yaml"
+rm -f "$RUNS/grid_frozen/results/models/car/vpdr/stage1.pt"
+"${SMK[@]}" --rerun-triggers mtime "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/grid_frozen_adam.yaml" \
+    --directory "$RUNS/grid_frozen" results/models/car/vpdr/stage1.pt
+python_bench --workdir "$RUNS/grid_frozen" --setting no_scene_cues_grid_head_frozen_adam_1000_steps --methods vpdr

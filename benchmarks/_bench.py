@@ -34,14 +34,16 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
-def other_settings(path, setting: str) -> list[dict]:
-    """Rows of an existing CSV ``path`` whose ``setting`` is not ``setting`` (``--append``: a rerun
-    of one setting replaces its rows); [] when there is no file yet."""
+def other_settings(path, setting: str, methods=None) -> list[dict]:
+    """Rows of an existing CSV ``path`` that a rerun of ``setting`` does not replace (``--append``):
+    those of other settings and, when ``methods`` is given, those of ``setting`` whose ``method``
+    is not in it; [] when there is no file yet."""
     path = Path(path)
     if not path.exists():
         return []
     with path.open(newline="") as f:
-        return [r for r in csv.DictReader(f) if r["setting"] != setting]
+        return [r for r in csv.DictReader(f)
+                if r["setting"] != setting or (methods is not None and r["method"] not in methods)]
 
 
 def write_csv(path, rows: list[dict], keys: list[str] | None = None) -> Path:

@@ -228,9 +228,7 @@ def main(argv=None) -> None:
     ap.add_argument("--validation-images", type=int, default=200, help="validation single images (half fit "
                     "the alignment T_G, half are scored)")
     a = ap.parse_args(argv)
-    rows = []
-    if a.append:  # keep the setting's rows of the methods not scored now
-        rows = [r for r in other_settings(a.out, "") if r["setting"] != a.setting or r["method"] not in a.methods]
+    rows = other_settings(a.out, a.setting, a.methods) if a.append else []
     for cat in a.categories:
         rows += category_rows(a.workdir, cat, a.setting, a.frames, a.seed, a.n_train,
                               None if a.metric is None else bool(a.metric), a.validation_instances,

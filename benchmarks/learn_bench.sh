@@ -127,7 +127,9 @@ cp -r "$RUNS/no_scene_cues/results/stores" "$RUNS/no_scene_cues/results/oracle_c
 printf 'model: {vp_pool: 3}\ntrain: {trunk_lr_scale: 0.0, freeze_trunk_bn: true}\n' > "$RUNS/grid_frozen.yaml"
 "${SMK[@]}" --rerun-triggers mtime "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/grid_frozen.yaml" \
     --directory "$RUNS/grid_frozen" results/models/car/vpdr/stage1.pt
-#     (stopped at step 880 on the plateau: the loss CSV is what was read), then the same with Adam, 1000 steps
+python_bench --workdir "$RUNS/grid_frozen" --setting no_scene_cues_grid_head_frozen_2000_steps --methods vpdr
+#     (the recorded run was stopped at step 880 on the plateau: its loss CSV is what the README reads),
+#     then the same with Adam, 1000 steps
 printf 'model: {vp_pool: 3}\ntrain: {trunk_lr_scale: 0.0, freeze_trunk_bn: true, optimizer: adam, lr: 0.001, steps: 1000, augment_warmup: 300, checkpoint_every: 250}\n' \
     > "$RUNS/grid_frozen_adam.yaml"
 rm -f "$RUNS/grid_frozen/results/models/car/vpdr/stage1.pt"

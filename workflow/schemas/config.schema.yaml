@@ -1171,8 +1171,9 @@ $defs:
         description: 'Phi_vp''s last map is average-pooled to vp_pool x vp_pool cells before its linear
           layer: 1 = global average pooling (the paper). A grid keeps where things are in the crop (a
           car''s front is left or right): on frozen ImageNet features of the learning bench, the relative
-          loss fits its pairs to 6.6 deg with a 3x3 grid and 14.4 deg with global pooling, and the grid''s
-          frames are shared across sequences up to turns (benchmarks/bench_relative_probe.py --grid).'
+          loss fits its pairs to 6.6 deg with a 3x3 grid and 14.4 deg with global pooling (benchmarks/bench_relative_probe.py
+          --grid). Not yet shown to help VpDR-Net itself (README, the learning bench), so no preset sets
+          it.'
         default: 1
       rotation:
         type: string

@@ -104,7 +104,10 @@ def validation_set(workdir: Path, category: str, held_names: list[str], n_images
     return load_single_image(out)
 
 
-def checkpoint_path(workdir: Path, category: str, method: str) -> Path:
+def checkpoint_path(workdir: Path, category: str, method: str, vpdr: Path | None = None) -> Path:
+    """The DAG's checkpoint of ``method``; ``vpdr`` replaces VpDR-Net's (e.g. a lever run's)."""
+    if method == "vpdr" and vpdr is not None:
+        return Path(vpdr)
     d = workdir / "results" / "models" / category / method
     if method == "vpdr":
         return d / "stage2.pt" if (d / "stage2.pt").exists() else d / "stage1.pt"
@@ -130,15 +133,15 @@ def cross_sequence_pairs(group: np.ndarray, max_pairs: int, rng: np.random.Gener
 
 def category_rows(workdir: Path, category: str, setting: str, frames: int, seed: int,
                   n_train: int | None = None, metric: bool | None = None, n_validation: int = 20,
-                  n_validation_images: int = 200, methods=METHODS) -> list[dict]:
+                  n_validation_images: int = 200, methods=METHODS, vpdr_checkpoint: Path | None = None) -> list[dict]:
     synth = workdir / "resources" / "synth" / category
     single = load_single_image(synth / "testset")
-    ckpts = {m: checkpoint_path(workdir, category, m) for m in methods}
+    ckpts = {m: checkpoint_path(workdir, category, m, vpdr_checkpoint) for m in methods}
     ckpts = {m: p for m, p in ckpts.items() if p.exists()}
     if not ckpts:
         raise ValueError(f"{workdir}/results/models/{category}: no checkpoint of {methods} (run the DAG first)")
     names = sorted(p.name for p in (synth / "sequences").iterdir())
-    vpdr_ckpt = checkpoint_path(workdir, category, "vpdr")
+    vpdr_ckpt = checkpoint_path(workdir, category, "vpdr", vpdr_checkpoint)
     if vpdr_ckpt.exists():  # VpDR-Net checkpoints name their training sequences; VPNet's do not
         ck = load_checkpoint(vpdr_ckpt)
         trained = {s.split("/", 1)[1] for s in ck["sequences"]}
@@ -227,12 +230,16 @@ def main(argv=None) -> None:
                     "validation single images (the held-out sequences' first, then never-filmed ones)")
     ap.add_argument("--validation-images", type=int, default=200, help="validation single images (half fit "
                     "the alignment T_G, half are scored)")
+    ap.add_argument("--vpdr-checkpoint", type=Path, help="score this VpDR-Net checkpoint instead of the DAG's "
+                    "(one category; e.g. a bench_stage1_levers.py run's levers/<setting>/stage1.pt)")
     a = ap.parse_args(argv)
+    if a.vpdr_checkpoint is not None and len(a.categories) != 1:
+        ap.error("--vpdr-checkpoint scores one category: name it with --categories")
     rows = other_settings(a.out, a.setting, a.methods) if a.append else []
     for cat in a.categories:
         rows += category_rows(a.workdir, cat, a.setting, a.frames, a.seed, a.n_train,
                               None if a.metric is None else bool(a.metric), a.validation_instances,
-                              a.validation_images, tuple(a.methods))
+                              a.validation_images, tuple(a.methods), a.vpdr_checkpoint)
     write_csv(a.out, rows, COLUMNS)
 
 

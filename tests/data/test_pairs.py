@@ -138,10 +138,15 @@ def test_background_replacement_keeps_the_object_bitwise(object_data):
             np.testing.assert_array_equal(b["depth"], a["depth"])  # kept for the warp (conf 0 = no label)
             if kind == "flat":
                 assert len(np.unique(b["image"][~m], axis=0)) == 1
-            if kind == "other":  # a whole frame of the other sequence
+            if kind == "other":  # a whole frame of the other sequence, its own object painted out
                 st = open_store(stores[1 - i])
                 frames = [cv2.resize(im, (64, 48), interpolation=cv2.INTER_AREA) for im in st["images"][...]]
-                assert any(np.array_equal(b["background"], fr) for fr in frames)
+                same = [(b["background"] == fr).all(-1) for fr in frames]
+                g = int(np.argmax([s.mean() for s in same]))
+                true = cv2.resize(st["masks"][g].astype(np.uint8), (64, 48), interpolation=cv2.INTER_NEAREST) > 0
+                assert same[g].mean() > 0.5 and true.any()  # the scene kept where its object is not
+                assert (true & same[g]).sum() <= 0.05 * true.sum()  # its object gone (measured 0-0.8% left)
+                assert (~same[g]).sum() < 3 * true.sum()  # and not much more (measured 1.4-1.5x)
     # and the batches: the object mask is applied to the whole pair dimension
     ds = PairBatches(stores, DataConfig(**CROP, background_flat=1.0), seed=0, n_steps=1, clouds=clouds)
     assert (ds[0]["conf"] == 0).float().mean() > 0.2

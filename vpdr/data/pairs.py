@@ -37,6 +37,7 @@ import torch
 from vpdr.data.crops import (
     ObjectCloud,
     cloud_boxes,
+    cloud_region,
     composite,
     crop_frame,
     crop_reach,
@@ -75,7 +76,7 @@ class DataConfig:
     crop_scale_jitter: float = 0.1  # crop side times a log-uniform factor in [1 / (1 + j), 1 + j]
     crop_centre_jitter: float = 0.05  # crop centre moved by up to this times the crop's width / height
     background_other: float = 0.0  # probability that a frame's background is replaced by another
-    #   sequence's frame (scene-independent training; needs the clouds for the object mask)
+    #   sequence's frame, its own object painted out (scene-independent training; needs the clouds)
     background_texture: float = 0.0  # probability of a random texture as the background
     background_flat: float = 0.0  # probability of a flat random colour as the background
     mask_threshold: float = 0.03  # object mask: depth within this fraction of the cloud's size from the
@@ -209,9 +210,9 @@ class PairBatches(torch.utils.data.Dataset):
     With ``cfg.object_crop`` each frame is cut to its object (:mod:`vpdr.data.crops`: the fused
     cloud's box in that frame, enlarged and jittered like the test crops) and K follows the crop;
     with ``cfg.background_*`` the pixels off the reconstruction's object mask are replaced (another
-    sequence's frame, a random texture or a flat colour) and get conf 0. Their depth is kept: the
-    geometry-aware augmentation then warps the new background like a surface at the old scene's
-    depth instead of leaving holes, while conf 0 keeps it out of the depth loss. The random draws
+    sequence's frame with its own object painted out, a random texture or a flat colour) and get
+    conf 0. Their depth is kept: the geometry-aware augmentation then warps the new background like
+    a surface at the old scene's depth instead of leaving holes, while conf 0 keeps it out of the depth loss. The random draws
     of frame ``k`` (0 = t, 1 = t') of pair ``b`` come from ``default_rng([seed, step, b, k, 1])``,
     so batches stay a pure function of (seed, step). The cache then holds, per frame, the part of
     the full-resolution frame that its jittered crops can reach (:func:`vpdr.data.crops.crop_reach`)
@@ -428,6 +429,24 @@ class PairBatches(torch.utils.data.Dataset):
         factor = float(np.exp(np.log(lo) + v * (np.log(hi) - np.log(lo))))
         return factor if u < p and factor > 1.0 else None
 
+    def _scene_without_object(self, j: int, g: int) -> np.ndarray:
+        """Frame ``g`` of store ``j`` resized whole to the network input, its own object painted out.
+
+        The other sequence's object would be a second object of the category in the training view
+        whose pose the pair's labels say nothing about (a distractor the head can lock onto). Its
+        silhouette (the fused cloud projected with the frame's camera, :func:`cloud_region`, a
+        superset of the object: no depth test) is dilated by 2 pixels at the input size (edges,
+        anti-aliasing) and filled from the surrounding scene by OpenCV's Telea in-painting.
+        """
+        cfg = self.cfg
+        (_, cam, arr) = self._opened(j)
+        image = arr["images"][g]
+        region = cloud_region(self._object(j)[1].points, cam["K"][g], cam["R"][g], cam["T"][g], image.shape[:2])
+        small = cv2.resize(image, (cfg.width, cfg.height), interpolation=cv2.INTER_AREA)
+        m = cv2.resize(region.astype(np.uint8), (cfg.width, cfg.height), interpolation=cv2.INTER_NEAREST)
+        m = cv2.dilate(m, np.ones((5, 5), np.uint8))
+        return cv2.inpaint(np.ascontiguousarray(small), m, 3, cv2.INPAINT_TELEA)
+
     def _background(self, i: int, rng: np.random.Generator) -> np.ndarray | None:
         """The background drawn for a frame of store ``i`` ((h, w, 3) uint8), or None (kept)."""
         cfg = self.cfg
@@ -440,8 +459,7 @@ class PairBatches(torch.utils.data.Dataset):
             g = int(rng.integers(self.n_frames[j]))
 
             def whole():
-                arr = self._opened(j)[2]
-                return {"image_u8": cv2.resize(arr["images"][g], (w, h), interpolation=cv2.INTER_AREA)}
+                return {"image_u8": self._scene_without_object(j, g)}
 
             return self._cached(("background", j, g), whole)["image_u8"]
         u -= cfg.background_other

@@ -69,7 +69,7 @@ class TrainConfig:
     crop_scale_jitter: float = 0.1  # crop side times a log-uniform factor in [1 / (1 + j), 1 + j]
     crop_centre_jitter: float = 0.05  # crop centre moved by up to this times the crop's width / height
     background_other: float = 0.0  # probability of replacing a frame's background (off the object mask
-    #   of the reconstruction) by another sequence's frame
+    #   of the reconstruction) by another sequence's frame, that frame's own object painted out
     background_texture: float = 0.0  # probability of a random texture as the background
     background_flat: float = 0.0  # probability of a flat random colour as the background
     mask_threshold: float = 0.03  # object mask: depth within this fraction of the cloud's size from it

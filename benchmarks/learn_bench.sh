@@ -136,3 +136,39 @@ rm -f "$RUNS/grid_frozen/results/models/car/vpdr/stage1.pt"
 "${SMK[@]}" --rerun-triggers mtime "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/grid_frozen_adam.yaml" \
     --directory "$RUNS/grid_frozen" results/models/car/vpdr/stage1.pt
 python_bench --workdir "$RUNS/grid_frozen" --setting no_scene_cues_grid_head_frozen_adam_1000_steps --methods vpdr
+# 12. which part of stage 1 stops it fitting its pairs: stage 1 itself (bench_stage1_levers.py) on the
+#     no-scene-cues data of step 9, from Adam + grid head + frozen trunk (BASE), with groups of its
+#     pieces turned off, then each data piece alone on top of "data_off"
+LEVERS=(.venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues" --steps 2000
+        --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml"
+        --out "${OUT%generalization.csv}stage1_levers.csv" --append --set)
+BASE=(train.optimizer=adam train.lr=0.001 train.trunk_lr_scale=0 train.freeze_trunk_bn=true model.vp_pool=3
+      train.checkpoint_every=100000)
+NOBG=(train.background_other=0 train.background_texture=0 train.background_flat=0)
+NOJIT=(train.colour_jitter=0 train.crop_scale_jitter=0 train.crop_centre_jitter=0)
+NOLOSS=(model.depth_branch=false train.w_T=0 train.grad_clip=0 train.weight_decay=0 train.decay_last=0)
+"${LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOBG[@]}" "${NOJIT[@]}" "${NOLOSS[@]}" --setting stripped
+"${LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOBG[@]}" "${NOJIT[@]}" --setting data_off
+"${LEVERS[@]}" "${BASE[@]}" "${NOLOSS[@]}" --setting losses_off
+"${LEVERS[@]}" "${BASE[@]}" "${NOBG[@]}" "${NOJIT[@]}" --setting plus_warp
+"${LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOJIT[@]}" --setting plus_background_painted_out
+"${LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOBG[@]}" --setting plus_jitters
+"${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --cache "$RUNS/no_scene_cues/probe_features_flat.pt" \
+    --setting no_scene_cues_laplace_8pairs_flat_background --modes relative --loss laplace --pairs 8 --steps 2000 \
+    --background flat
+#     the data_off checkpoint and VPNet trained on the same views with the same optimizer and frozen trunk
+cat > "$RUNS/stage1_fit.yaml" <<'YAML'
+train: {optimizer: adam, lr: 0.001, trunk_lr_scale: 0.0, freeze_trunk_bn: true, colour_jitter: 0.0, crop_scale_jitter: 0.0, crop_centre_jitter: 0.0, background_other: 0.0, background_texture: 0.0, background_flat: 0.0}
+model: {vp_pool: 3}
+augment: {enabled: false}
+baselines: {steps: 2000, optimizer: adam, lr: 0.001, trunk_lr_scale: 0.0, freeze_trunk_bn: true, colour_jitter: 0.0}
+YAML
+"${SMK[@]}" --rerun-triggers mtime "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/stage1_fit.yaml" \
+    --directory "$RUNS/no_scene_cues" results/models/car/vpnet_supervised/model.pt results/models/car/vpnet_aligned/model.pt
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit \
+    --vpdr-checkpoint "$RUNS/no_scene_cues/levers/data_off/stage1.pt"
+#     the same settings on config/learn.yaml's own data (sun and shadows), 2000 steps
+printf 'train: {steps: 2000, checkpoint_every: 500}\n' > "$RUNS/stage1_fit_2000.yaml"
+"${SMK[@]}" "$ROOT/$RUNS/stage1_fit.yaml" "$ROOT/$RUNS/stage1_fit_2000.yaml" --directory "$RUNS/learn_fit" "${DATA[@]}" \
+    "${MODELS[@]}" results/models/car/vpnet_aligned/model.pt
+python_bench --workdir "$RUNS/learn_fit" --setting stage1_fit

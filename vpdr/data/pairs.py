@@ -212,11 +212,11 @@ class PairBatches(torch.utils.data.Dataset):
     with ``cfg.background_*`` the pixels off the reconstruction's object mask are replaced (another
     sequence's frame with its own object painted out, a random texture or a flat colour) and get
     conf 0. Their depth is kept: the geometry-aware augmentation then warps the new background like
-    a surface at the old scene's depth instead of leaving holes, while conf 0 keeps it out of the depth loss. The random draws
-    of frame ``k`` (0 = t, 1 = t') of pair ``b`` come from ``default_rng([seed, step, b, k, 1])``,
-    so batches stay a pure function of (seed, step). The cache then holds, per frame, the part of
-    the full-resolution frame that its jittered crops can reach (:func:`vpdr.data.crops.crop_reach`)
-    and the object mask, and the crop is cut per draw.
+    a surface at the old scene's depth instead of leaving holes, while conf 0 keeps it out of the
+    depth loss. The random draws of frame ``k`` (0 = t, 1 = t') of pair ``b`` come from
+    ``default_rng([seed, step, b, k, 1])``, so batches stay a pure function of (seed, step). The
+    cache then holds, per frame, the part of the full-resolution frame that its jittered crops can
+    reach (:func:`vpdr.data.crops.crop_reach`) and the object mask, and the crop is cut per draw.
     """
 
     def __init__(self, stores, cfg: DataConfig, seed: int, n_steps: int, clouds=None):

@@ -167,6 +167,8 @@ YAML
     --directory "$RUNS/no_scene_cues" results/models/car/vpnet_supervised/model.pt results/models/car/vpnet_aligned/model.pt
 python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit \
     --vpdr-checkpoint "$RUNS/no_scene_cues/levers/data_off/stage1.pt"
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit_jitters --methods vpdr \
+    --vpdr-checkpoint "$RUNS/no_scene_cues/levers/plus_jitters/stage1.pt"
 #     the same settings on config/learn.yaml's own data (sun and shadows), 2000 steps
 printf 'train: {steps: 2000, checkpoint_every: 500}\n' > "$RUNS/stage1_fit_2000.yaml"
 "${SMK[@]}" "$ROOT/$RUNS/stage1_fit.yaml" "$ROOT/$RUNS/stage1_fit_2000.yaml" --directory "$RUNS/learn_fit" "${DATA[@]}" \

@@ -1380,7 +1380,7 @@ $defs:
       background_other:
         type: number
         description: probability of replacing a frame's background (off the object mask of the reconstruction)
-          by another sequence's frame
+          by another sequence's frame, that frame's own object painted out
         default: 0.0
       background_texture:
         type: number

@@ -153,6 +153,8 @@ NOLOSS=(model.depth_branch=false train.w_T=0 train.grad_clip=0 train.weight_deca
 "${LEVERS[@]}" "${BASE[@]}" "${NOBG[@]}" "${NOJIT[@]}" --setting plus_warp
 "${LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOJIT[@]}" --setting plus_background_painted_out
 "${LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOBG[@]}" --setting plus_jitters
+#     (the README's lead, stopped at step 1300: its loss CSV is what was read)
+"${LEVERS[@]}" "${BASE[@]}" augment.depth_source=sensor "${NOBG[@]}" --setting plus_jitters_warp_store_depth
 "${PROBE[@]}" --workdir "$RUNS/no_scene_cues" --cache "$RUNS/no_scene_cues/probe_features_flat.pt" \
     --setting no_scene_cues_laplace_8pairs_flat_background --modes relative --loss laplace --pairs 8 --steps 2000 \
     --background flat

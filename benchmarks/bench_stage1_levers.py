@@ -25,7 +25,6 @@ merged config, so the probe's differences can be moved into stage 1 one at a tim
 from __future__ import annotations
 
 import argparse
-import copy
 import time
 from pathlib import Path
 
@@ -34,6 +33,7 @@ import torch
 import yaml
 from _bench import cpu_name, other_settings, write_csv
 from bench_relative_probe import load_frames, scores
+from snakemake.utils import update_config
 
 from vpdr.augment import AugmentConfig
 from vpdr.config import from_dict
@@ -44,17 +44,11 @@ from vpdr.train.loop import read_loss_csv
 
 
 def merged_config(files, overrides) -> dict:
-    """Config files deep-merged in order (as Snakemake's ``--configfile``), then ``section.key=value``
-    overrides (values parsed as YAML)."""
-    def merge(a: dict, b: dict) -> dict:
-        out = copy.deepcopy(a)
-        for k, v in (b or {}).items():
-            out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-        return out
-
+    """Config files deep-merged in order (Snakemake's own merge of ``--configfile``), then
+    ``section.key=value`` overrides (values parsed as YAML)."""
     cfg: dict = {}
     for f in files:
-        cfg = merge(cfg, yaml.safe_load(Path(f).read_text()) or {})
+        update_config(cfg, yaml.safe_load(Path(f).read_text()) or {})
     for o in overrides:
         key, sep, value = o.partition("=")
         if not sep or "." not in key:

@@ -235,12 +235,13 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     if a.vpdr_checkpoint is not None and len(a.categories) != 1:
         ap.error("--vpdr-checkpoint scores one category: name it with --categories")
-    rows = other_settings(a.out, a.setting, a.methods) if a.append else []
+    rows = []
     for cat in a.categories:
         rows += category_rows(a.workdir, cat, a.setting, a.frames, a.seed, a.n_train,
                               None if a.metric is None else bool(a.metric), a.validation_instances,
                               a.validation_images, tuple(a.methods), a.vpdr_checkpoint)
-    write_csv(a.out, rows, COLUMNS)
+    # read at the end: a run started meanwhile on the same --out keeps its rows
+    write_csv(a.out, (other_settings(a.out, a.setting, a.methods) if a.append else []) + rows, COLUMNS)
 
 
 if __name__ == "__main__":

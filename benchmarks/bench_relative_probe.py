@@ -3,7 +3,7 @@
 Run from the repository root on a finished synthetic run with oracle stores (config/learn.yaml)::
 
     python benchmarks/bench_relative_probe.py --workdir RUN [--category car] [--steps 4000]
-        [--seeds 0] [--colour rgb|grey] [--hidden 256] [--weight-decay 0] [--dropout 0]
+        [--seeds 0] [--colour rgb|grey|intensity_normalized] [--hidden 256] [--weight-decay 0] [--dropout 0]
         [--n-train-sequences N] [--out benchmarks/results/relative_probe.csv]
 
 A cheap stand-in for VpDR-Net's stage 1 (minutes, not 45): frozen ImageNet EfficientNet-Lite0
@@ -48,6 +48,7 @@ from vpdr.geometry.rotation import rotation_6d_to_matrix
 from vpdr.io import open_store
 from vpdr.io import sequence as seqio
 from vpdr.losses.viewpoint import laplace_rotation_nll, rotation_loss
+from vpdr.models.backbone import normalize_intensity
 from vpdr.models.efficientnet import EfficientNetLite0
 from vpdr.reconstruct.fuse import camera_frame_of_path
 
@@ -115,7 +116,8 @@ def load_frames(workdir: Path, category: str, background: str = "keep") -> dict:
 def features(images: np.ndarray, colour: str = "rgb", grid: int = 3, blocks=FEATURE_BLOCKS) -> torch.Tensor:
     """(N, D) frozen features of (N, H, W, 3) uint8 crops (eval mode; the model's own input scaling).
 
-    ``colour="grey"``: the crops' luminance (Rec. 601) in all three channels. ``grid``: each block's map
+    ``colour="grey"``: the crops' luminance (Rec. 601) in all three channels; ``"intensity_normalized"``:
+    :func:`vpdr.models.backbone.normalize_intensity` (shading and shadows divided out). ``grid``: each block's map
     average-pooled to grid x grid cells (1 = global average pooling, what stage 1's head ends with)."""
     net = EfficientNetLite0.from_pretrained().eval()
     feats = []
@@ -123,6 +125,8 @@ def features(images: np.ndarray, colour: str = "rgb", grid: int = 3, blocks=FEAT
         x = torch.from_numpy(images[b:b + 64]).permute(0, 3, 1, 2).float() / 255.0
         if colour == "grey":
             x = (0.299 * x[:, 0:1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:3]).expand(-1, 3, -1, -1)
+        elif colour == "intensity_normalized":
+            x = normalize_intensity(x)
         h = net.stem((x - 0.5) / 0.5)
         parts = []
         for i, blk in enumerate(net._blocks):
@@ -281,7 +285,7 @@ def main(argv=None) -> None:
     ap.add_argument("--setting", default="", help="a name for the run's data (a column)")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
-    ap.add_argument("--colour", choices=("rgb", "grey"), default="rgb")
+    ap.add_argument("--colour", choices=("rgb", "grey", "intensity_normalized"), default="rgb")
     ap.add_argument("--background", choices=("keep", "flat"), default="keep",
                     help="flat: everything off the object's true mask mid-grey (the object's appearance alone)")
     ap.add_argument("--grid", type=int, default=3, help="features pooled to grid x grid cells (1 = global)")

@@ -38,6 +38,25 @@ def test_vpnet_shapes_and_loss_decreases():
     assert float(loss) < 0.5 * first
 
 
+def test_vpnet_grid_pooling_sees_where_things_are():
+    """model.vp_pool reaches VPNet's head too: with 1 cell a feature on the left of the map and the
+    same feature on the right give the same logits; a 3x3 grid tells them apart."""
+    x = torch.zeros(2, 8, 6, 6)
+    x[0, :, :, :2] = 1.0
+    x[1, :, :, -2:] = 1.0
+    logits = {}
+    for pool in (1, 3):
+        torch.manual_seed(0)
+        net = VPNet(ModelConfig(height=32, width=32, base_width=8, vp_pool=pool), load_pretrained=False).eval()
+        c = net.trunk.channels[-1]
+        assert net.head.in_features == c * pool**2
+        net.trunk.forward = lambda _, c=c: {"res4": x[:, :1].expand(2, c, 6, 6)}  # the pooling alone
+        with torch.no_grad():
+            logits[pool] = net(torch.zeros(2, 3, 32, 32))["logits"]
+    torch.testing.assert_close(logits[1][0], logits[1][1])
+    assert (logits[3][0] - logits[3][1]).abs().max() > 1e-3
+
+
 def test_berhu_hand_computed():
     pred = torch.tensor([[[1.0, 2.0, 11.0]]])
     target = torch.zeros(1, 1, 3)

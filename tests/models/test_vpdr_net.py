@@ -2,8 +2,10 @@ import numpy as np
 import pytest
 import torch
 
+from vpdr.baselines.vpnet import VPNet
 from vpdr.geometry import intrinsics_matrix, random_rotation
 from vpdr.models import ModelConfig, VpDRNet, count_parameters
+from vpdr.models.backbone import normalize_intensity
 
 
 def _K(B, cfg):
@@ -38,6 +40,39 @@ def test_no_depth_ablation_has_viewpoint_only(make_config):
     out = net(torch.rand(3, 3, 32, 40), _K(3, net.config))
     assert set(out) == {"R", "T", "sigma_R", "sigma_T", "rot_raw", "hc"}
     assert count_parameters(net) < count_parameters(VpDRNet(make_config()))
+
+
+def test_normalize_intensity_removes_shading_and_keeps_colour():
+    """A Lambertian image is albedo x shading (one factor per pixel for white light): dividing by the
+    intensity gives the same map for any shading, a grey pixel stays 0.5 and hue is kept."""
+    g = torch.Generator().manual_seed(0)
+    albedo = 0.2 + 0.8 * torch.rand(2, 3, 16, 20, generator=g)
+    shading = 0.35 + 0.65 * torch.rand(2, 1, 16, 20, generator=g)  # ambient 0.35 + sun, as the generator
+    torch.testing.assert_close(normalize_intensity(albedo * shading, eps=0.0), normalize_intensity(albedo, eps=0.0))
+    grey = torch.full((1, 3, 2, 2), 0.3)
+    torch.testing.assert_close(normalize_intensity(grey, eps=0.0), torch.full_like(grey, 0.5))
+    red = normalize_intensity(torch.tensor([0.6, 0.3, 0.3]).view(1, 3, 1, 1), eps=0.0).flatten()
+    torch.testing.assert_close(red, torch.tensor([0.75, 0.375, 0.375]))
+    # the default eps (kept for near-black pixels): a pixel in shadow (0.35 of its light) still moves
+    # less than a fifth of what it moves in the raw image (measured 0.06 vs 0.39 on average)
+    lit, dark = normalize_intensity(albedo), normalize_intensity(albedo * 0.35)
+    assert (lit - dark).abs().mean() < 0.2 * (albedo - 0.35 * albedo).abs().mean()
+
+
+def test_normalize_intensity_is_applied_inside_both_networks(make_config):
+    torch.manual_seed(0)
+    x = torch.rand(2, 3, 32, 40)
+    on = VpDRNet(make_config(normalize_intensity=True)).eval()
+    off = VpDRNet(make_config()).eval()
+    off.load_state_dict(on.state_dict())
+    with torch.no_grad():
+        torch.testing.assert_close(on(x)["R"], off(normalize_intensity(x))["R"])
+        assert (on(x)["R"] - off(x)["R"]).abs().max() > 1e-4
+    vp_on = VPNet(make_config(normalize_intensity=True), load_pretrained=False).eval()
+    vp_off = VPNet(make_config(), load_pretrained=False).eval()
+    vp_off.load_state_dict(vp_on.state_dict())
+    with torch.no_grad():
+        torch.testing.assert_close(vp_on(x)["logits"], vp_off(normalize_intensity(x))["logits"])
 
 
 def test_wrong_input_size_is_named(make_config):

@@ -18,7 +18,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from scipy.spatial.transform import Rotation
 
-from vpdr.models.backbone import build_trunk
+from vpdr.models.backbone import build_trunk, normalize_intensity
 from vpdr.models.config import ModelConfig
 
 EULER = "ZYX"
@@ -46,8 +46,10 @@ def bins_to_matrix(bins: np.ndarray, n_bins: int = 24) -> np.ndarray:
 class VPNet(nn.Module):
     """``forward(image (B,3,H,W) in [0,1]) -> {logits (B,3,n_bins), T (B,3)}``.
 
-    The head reads the trunk's stride-16 output (``res4``), average-pooled. ``load_pretrained=False``:
-    as in :class:`vpdr.models.VpDRNet` (skip the ImageNet weights when a checkpoint follows).
+    The head reads the trunk's stride-16 output (``res4``), average-pooled to ``config.vp_pool`` x
+    ``config.vp_pool`` cells (1 = global pooling) like VpDR-Net's Phi_vp, so the two heads see the same
+    layout of the crop. ``load_pretrained=False``: as in :class:`vpdr.models.VpDRNet` (skip the ImageNet
+    weights when a checkpoint follows).
     """
 
     def __init__(self, config: ModelConfig | None = None, n_bins: int = 24, load_pretrained: bool = True):
@@ -55,15 +57,18 @@ class VPNet(nn.Module):
         self.config = config = config or ModelConfig()
         self.n_bins = n_bins
         self.trunk = build_trunk(config, load_pretrained)
-        c = self.trunk.channels[-1]
-        self.head = nn.Linear(c, 3 * n_bins + 3)
+        self.pool = config.vp_pool
+        self.head = nn.Linear(self.trunk.channels[-1] * self.pool**2, 3 * n_bins + 3)
         mean, std = config.input_normalization
         self.register_buffer("mean", torch.tensor(mean).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(std).view(1, 3, 1, 1), persistent=False)
 
     def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
-        x = (image - self.mean) / self.std if self.config.normalize_input else image
-        f = self.trunk(x)["res4"].mean(dim=(2, 3))
+        x = normalize_intensity(image) if self.config.normalize_intensity else image  # as VpDRNet
+        x = (x - self.mean) / self.std if self.config.normalize_input else x
+        f = self.trunk(x)["res4"]
+        # as ViewpointHead: the mean keeps the 1-cell arithmetic of earlier checkpoints bit for bit
+        f = f.mean(dim=(2, 3)) if self.pool == 1 else F.adaptive_avg_pool2d(f, self.pool).flatten(1)
         y = self.head(f)
         return {"logits": y[:, : 3 * self.n_bins].view(-1, 3, self.n_bins), "T": y[:, 3 * self.n_bins:]}
 

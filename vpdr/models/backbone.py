@@ -28,6 +28,24 @@ from vpdr.models.config import ModelConfig
 from vpdr.models.efficientnet import EfficientNetLite0Trunk
 
 
+def normalize_intensity(image: torch.Tensor, eps: float = 0.05) -> torch.Tensor:
+    """Each pixel's colour at a fixed intensity: ``image / (mean over channels + eps) * 0.5``.
+
+    Lambertian shading and cast shadows scale a pixel's three channels by one factor (white light),
+    so this removes them and keeps the surface's colour (its chromaticity) and the outline. Why: the
+    sun's direction is fixed within a video and random across videos, so shading is a cue stage 1
+    can tie its frame to, one frame per video (``benchmarks/bench_frame_cues.py``). A grey pixel keeps
+    its value 0.5; ``eps`` keeps near-black pixels (sensor noise) from being blown up.
+
+    Args:
+        image: (B, 3, H, W) in [0, 1].
+
+    Returns:
+        (B, 3, H, W), 0.5 on average over the channels of bright pixels; saturated colours exceed 1.
+    """
+    return image * (0.5 / (image.mean(dim=1, keepdim=True) + eps))
+
+
 def conv_bn(cin: int, cout: int, k: int, stride: int = 1, padding: int = 0) -> nn.Sequential:
     """Convolution (no bias: BN follows) + BatchNorm."""
     return nn.Sequential(nn.Conv2d(cin, cout, k, stride, padding, bias=False), nn.BatchNorm2d(cout))

@@ -15,7 +15,7 @@ from torch import nn
 
 from vpdr.geometry import depth_to_points, invert_pose, transform_points
 from vpdr.geometry.camera import pixel_grid
-from vpdr.models.backbone import Hypercolumn, build_trunk
+from vpdr.models.backbone import Hypercolumn, build_trunk, normalize_intensity
 from vpdr.models.config import ModelConfig
 from vpdr.models.heads import DepthHead, ViewpointHead
 from vpdr.models.pointnet import PointCloudHead, sample_at_pixels
@@ -30,7 +30,8 @@ class VpDRNet(nn.Module):
 
     - ``image``: (B, 3, H, W) float RGB in [0, 1] (normalized inside with the trunk's statistics,
       ``config.input_normalization``, when ``config.normalize_input``; pass images already normalized
-      that way with ``normalize_input=False``), H, W = config.height, width.
+      that way with ``normalize_input=False``; divided by its intensity first when
+      ``config.normalize_intensity``), H, W = config.height, width.
     - returns ``R`` (B, 3, 3), ``T`` (B, 3) the predicted world-to-camera pose in the global frame
       (network units), ``sigma_R`` (B,), ``sigma_T`` (B,), ``rot_raw`` (B, 6|4), ``hc``
       (B, C_hc, h, w) the hypercolumn, and with the depth branch ``depth`` (B, H, W) z-depth in network
@@ -65,7 +66,8 @@ class VpDRNet(nn.Module):
         if image.ndim != 4 or tuple(image.shape[1:]) != (3, c.height, c.width):
             raise ValueError(f"VpDRNet: expected image (B, 3, {c.height}, {c.width}), "
                              f"got {tuple(image.shape)}")
-        x = (image - self.mean) / self.std if c.normalize_input else image
+        x = normalize_intensity(image) if c.normalize_intensity else image
+        x = (x - self.mean) / self.std if c.normalize_input else x
         hc = self.hypercolumn(self.trunk(x))
         out = {"hc": hc, **self.vp(hc)}
         if self.depth is not None:

@@ -1096,6 +1096,14 @@ $defs:
         description: 'Images come in [0, 1] RGB; the model normalizes them with the trunk''s statistics:
           input_mean / input_std for resnet_variant, mean = std = 0.5 for efficientnet_lite0 (``input_normalization``).'
         default: true
+      normalize_intensity:
+        type: boolean
+        description: 'Each pixel divided by its intensity before the trunk (vpdr.models.backbone.normalize_intensity):
+          Lambertian shading and cast shadows removed, the surface''s colour and the outline kept. Why:
+          with one random sun per video (config/learn.yaml''s data), stage 1 ties its frame to the sun''s
+          direction, a frame of its own per video (benchmarks/bench_frame_cues.py; README, the learning
+          bench).'
+        default: false
       input_mean:
         type: array
         description: Per-channel mean for the resnet_variant trunk (ImageNet statistics, the ResNet convention).

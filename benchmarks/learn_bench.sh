@@ -76,7 +76,7 @@ echo "seed: 1" > "$RUNS/seed1.yaml"
 for s in levers dolly; do
     copy_data "${s}_seed1"
     extra=("$ROOT/$RUNS/seed1.yaml"); [ "$s" = dolly ] && extra+=("$ROOT/$RUNS/dolly.yaml")
-    "${SMK[@]}" --rerun-triggers mtime "${extra[@]}" --directory "$RUNS/${s}_seed1" \
+    "${SMK[@]}" "${extra[@]}" --rerun-triggers mtime --directory "$RUNS/${s}_seed1" \
         results/models/car/vpnet_supervised/model.pt
     python_bench --workdir "$RUNS/${s}_seed1" --setting "${s}_seed1" --n-train 30 --metric 0
 done
@@ -125,16 +125,16 @@ mkdir -p "$RUNS/grid_frozen/results"
 cp -r "$RUNS/no_scene_cues/resources" "$RUNS/grid_frozen/"
 cp -r "$RUNS/no_scene_cues/results/stores" "$RUNS/no_scene_cues/results/oracle_clouds" "$RUNS/grid_frozen/results/"
 printf 'model: {vp_pool: 3}\ntrain: {trunk_lr_scale: 0.0, freeze_trunk_bn: true}\n' > "$RUNS/grid_frozen.yaml"
-"${SMK[@]}" --rerun-triggers mtime "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/grid_frozen.yaml" \
-    --directory "$RUNS/grid_frozen" results/models/car/vpdr/stage1.pt
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/grid_frozen.yaml" \
+    --rerun-triggers mtime --directory "$RUNS/grid_frozen" results/models/car/vpdr/stage1.pt
 python_bench --workdir "$RUNS/grid_frozen" --setting no_scene_cues_grid_head_frozen_2000_steps --methods vpdr
 #     (the recorded run was stopped at step 880 on the plateau: its loss CSV is what the README reads),
 #     then the same with Adam, 1000 steps
 printf 'model: {vp_pool: 3}\ntrain: {trunk_lr_scale: 0.0, freeze_trunk_bn: true, optimizer: adam, lr: 0.001, steps: 1000, augment_warmup: 300, checkpoint_every: 250}\n' \
     > "$RUNS/grid_frozen_adam.yaml"
 rm -f "$RUNS/grid_frozen/results/models/car/vpdr/stage1.pt"
-"${SMK[@]}" --rerun-triggers mtime "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/grid_frozen_adam.yaml" \
-    --directory "$RUNS/grid_frozen" results/models/car/vpdr/stage1.pt
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/grid_frozen_adam.yaml" \
+    --rerun-triggers mtime --directory "$RUNS/grid_frozen" results/models/car/vpdr/stage1.pt
 python_bench --workdir "$RUNS/grid_frozen" --setting no_scene_cues_grid_head_frozen_adam_1000_steps --methods vpdr
 # 12. which part of stage 1 stops it fitting its pairs: stage 1 itself (bench_stage1_levers.py) on the
 #     no-scene-cues data of step 9, from Adam + grid head + frozen trunk (BASE), with groups of its
@@ -159,14 +159,16 @@ NOLOSS=(model.depth_branch=false train.w_T=0 train.grad_clip=0 train.weight_deca
     --setting no_scene_cues_laplace_8pairs_flat_background --modes relative --loss laplace --pairs 8 --steps 2000 \
     --background flat
 #     the data_off checkpoint and VPNet trained on the same views with the same optimizer and frozen trunk
+#     (the recorded VPNet rows of no_scene_cues_stage1_fit and stage1_fit were made while VPNet's head
+#     pooled globally; it now pools to model.vp_pool cells, so this step gives step 13's grid rows)
 cat > "$RUNS/stage1_fit.yaml" <<'YAML'
 train: {optimizer: adam, lr: 0.001, trunk_lr_scale: 0.0, freeze_trunk_bn: true, colour_jitter: 0.0, crop_scale_jitter: 0.0, crop_centre_jitter: 0.0, background_other: 0.0, background_texture: 0.0, background_flat: 0.0}
 model: {vp_pool: 3}
 augment: {enabled: false}
 baselines: {steps: 2000, optimizer: adam, lr: 0.001, trunk_lr_scale: 0.0, freeze_trunk_bn: true, colour_jitter: 0.0}
 YAML
-"${SMK[@]}" --rerun-triggers mtime "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/stage1_fit.yaml" \
-    --directory "$RUNS/no_scene_cues" results/models/car/vpnet_supervised/model.pt results/models/car/vpnet_aligned/model.pt
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/stage1_fit.yaml" \
+    --rerun-triggers mtime --directory "$RUNS/no_scene_cues" results/models/car/vpnet_supervised/model.pt results/models/car/vpnet_aligned/model.pt
 python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit \
     --vpdr-checkpoint "$RUNS/no_scene_cues/levers/data_off/stage1.pt"
 python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit_jitters --methods vpdr \
@@ -176,3 +178,33 @@ printf 'train: {steps: 2000, checkpoint_every: 500}\n' > "$RUNS/stage1_fit_2000.
 "${SMK[@]}" "$ROOT/$RUNS/stage1_fit.yaml" "$ROOT/$RUNS/stage1_fit_2000.yaml" --directory "$RUNS/learn_fit" "${DATA[@]}" \
     "${MODELS[@]}" results/models/car/vpnet_aligned/model.pt
 python_bench --workdir "$RUNS/learn_fit" --setting stage1_fit
+# 13. does the network's frame follow something fixed within each video (bench_frame_cues.py)? The
+#     checkpoints above, then the sun's shading divided out (model.normalize_intensity) on learn.yaml's
+#     data; the warp with the stores' depth to the end, scored; VPNet with the grid head, then fine-tuned
+CUES=(.venv/bin/python benchmarks/bench_frame_cues.py --out "${OUT%generalization.csv}frame_cues.csv" --append)
+"${CUES[@]}" --workdir "$RUNS/learn_fit" --setting learn_stage1_fit \
+    --checkpoint "$RUNS/learn_fit/results/models/car/vpdr/stage1.pt"
+for s in data_off plus_jitters; do
+    "${CUES[@]}" --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_$s" \
+        --checkpoint "$RUNS/no_scene_cues/levers/$s/stage1.pt"
+done
+LEARN_LEVERS=(.venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/learn_fit" --steps 2000
+              --configfile config.yaml config/learn.yaml --out "${OUT%generalization.csv}stage1_levers.csv" --append --set)
+"${LEARN_LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOBG[@]}" "${NOJIT[@]}" model.normalize_intensity=true \
+    --setting learn_data_off_normalize_intensity
+"${CUES[@]}" --workdir "$RUNS/learn_fit" --setting learn_data_off_normalize_intensity \
+    --checkpoint "$RUNS/learn_fit/levers/learn_data_off_normalize_intensity/stage1.pt"
+python_bench --workdir "$RUNS/learn_fit" --setting stage1_fit_normalize_intensity --methods vpdr \
+    --vpdr-checkpoint "$RUNS/learn_fit/levers/learn_data_off_normalize_intensity/stage1.pt"
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit_jitters_warp_store_depth --methods vpdr \
+    --vpdr-checkpoint "$RUNS/no_scene_cues/levers/plus_jitters_warp_store_depth/stage1.pt"
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/stage1_fit.yaml" --forcerun train_vpnet \
+    --rerun-triggers mtime --directory "$RUNS/no_scene_cues" results/models/car/vpnet_supervised/model.pt results/models/car/vpnet_aligned/model.pt
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit_vpnet_grid \
+    --methods vpnet_supervised vpnet_aligned
+printf 'baselines: {trunk_lr_scale: 0.1}\n' > "$RUNS/vpnet_finetune.yaml"
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/stage1_fit.yaml" \
+    "$ROOT/$RUNS/vpnet_finetune.yaml" --forcerun train_vpnet --rerun-triggers mtime --directory "$RUNS/no_scene_cues" \
+    results/models/car/vpnet_supervised/model.pt
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit_vpnet_grid_finetuned \
+    --methods vpnet_supervised

@@ -81,7 +81,8 @@ class ModelConfig:
     global average pooling (the paper). A grid keeps where things are in the crop (a car's front is
     left or right): on frozen ImageNet features of the learning bench, the relative loss fits its
     pairs to 6.6 deg with a 3x3 grid and 14.4 deg with global pooling (benchmarks/bench_relative_probe.py
-    --grid). Not yet shown to help VpDR-Net itself (README, the learning bench), so no preset sets it."""
+    --grid). VPNet's head pools the same way. Not yet compared with 1 cell in VpDR-Net itself (README, the
+    learning bench), so no preset sets it."""
     rotation: str = "6d"
     """Rotation parametrization of R_hat: "6d" (Zhou et al. 2019, continuous; recommended) or "quat"."""
     sigma_eps: float = 1e-3

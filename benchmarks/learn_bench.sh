@@ -188,6 +188,10 @@ for s in data_off plus_jitters; do
     "${CUES[@]}" --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_$s" \
         --checkpoint "$RUNS/no_scene_cues/levers/$s/stage1.pt"
 done
+for c in rgb intensity_normalized; do
+    "${PROBE[@]}" --workdir "$RUNS/learn_fit" --cache "$RUNS/learn_fit/probe_features_$c.pt" --colour "$c" \
+        --setting "learn_laplace_8pairs_$c" --loss laplace --pairs 8 --steps 2000
+done
 LEARN_LEVERS=(.venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/learn_fit" --steps 2000
               --configfile config.yaml config/learn.yaml --out "${OUT%generalization.csv}stage1_levers.csv" --append --set)
 "${LEARN_LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOBG[@]}" "${NOJIT[@]}" model.normalize_intensity=true \

@@ -212,3 +212,15 @@ printf 'baselines: {trunk_lr_scale: 0.1}\n' > "$RUNS/vpnet_finetune.yaml"
     results/models/car/vpnet_supervised/model.pt
 python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit_vpnet_grid_finetuned \
     --methods vpnet_supervised
+# 14. the paper's ablations on the settings that fit (step 12): "full" = data_off + jitters + the warp
+#     with the stores' depth (plus_jitters_warp_store_depth), NoAug = plus_jitters, NoDepth, NoProb;
+#     a second seed of full and NoAug
+FULL=("${BASE[@]}" augment.depth_source=sensor "${NOBG[@]}")
+"${LEVERS[@]}" "${FULL[@]}" model.depth_branch=false --setting full_nodepth
+"${LEVERS[@]}" "${FULL[@]}" train.prob=false --setting full_noprob
+"${LEVERS[@]}" "${FULL[@]}" --seed 1 --setting full_seed1
+"${LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOBG[@]}" --seed 1 --setting plus_jitters_seed1
+for s in full_nodepth full_noprob full_seed1 plus_jitters_seed1; do
+    python_bench --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_ablation_$s" --methods vpdr \
+        --vpdr-checkpoint "$RUNS/no_scene_cues/levers/$s/stage1.pt"
+done

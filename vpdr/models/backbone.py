@@ -34,8 +34,9 @@ def normalize_intensity(image: torch.Tensor, eps: float = 0.05) -> torch.Tensor:
     Lambertian shading and cast shadows scale a pixel's three channels by one factor (white light),
     so this removes them and keeps the surface's colour (its chromaticity) and the outline. Why: the
     sun's direction is fixed within a video and random across videos, so shading is a cue stage 1
-    can tie its frame to, one frame per video (``benchmarks/bench_frame_cues.py``). A grey pixel keeps
-    its value 0.5; ``eps`` keeps near-black pixels (sensor noise) from being blown up.
+    can tie its frame to, one frame per video (``benchmarks/bench_frame_cues.py``; measured: this
+    division does not remove that cue, README). Grey pixels go to 0.5 (dark ones less: ``eps`` keeps
+    near-black pixels, sensor noise, from being blown up).
 
     Args:
         image: (B, 3, H, W) in [0, 1].

@@ -31,6 +31,7 @@ import numpy as np
 from _bench import cpu_name, other_settings, write_csv
 from bench_relative_probe import fit_rotation, load_frames
 from bench_stage1_levers import predict_rotations
+from scipy.spatial.transform import Rotation
 
 from vpdr.geometry import geodesic_angle
 from vpdr.io import sequence as seqio
@@ -39,10 +40,7 @@ from vpdr.train.checkpoint import load_model
 
 def rot_z(angle: np.ndarray) -> np.ndarray:
     """(N, 3, 3) rotations by ``angle`` (N,) radians about +z."""
-    c, s = np.cos(angle), np.sin(angle)
-    R = np.zeros((len(angle), 3, 3))
-    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
-    return R
+    return Rotation.from_euler("z", np.asarray(angle)[:, None]).as_matrix()
 
 
 def spread(Q: np.ndarray) -> float:

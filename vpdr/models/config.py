@@ -37,9 +37,11 @@ class ModelConfig:
     input_std for resnet_variant, mean = std = 0.5 for efficientnet_lite0 (``input_normalization``)."""
     normalize_intensity: bool = False
     """Each pixel divided by its intensity before the trunk (vpdr.models.backbone.normalize_intensity):
-    Lambertian shading and cast shadows removed, the surface's colour and the outline kept. Why: with
-    one random sun per video (config/learn.yaml's data), stage 1 ties its frame to the sun's direction,
-    a frame of its own per video (benchmarks/bench_frame_cues.py; README, the learning bench)."""
+    Lambertian shading and cast shadows removed, the surface's colour and the outline kept. Tried
+    because with one random sun per video (config/learn.yaml's data) stage 1 ties its frame to the
+    sun's direction, a frame of its own per video (benchmarks/bench_frame_cues.py). Measured not to
+    remove that cue: the frame still follows the sun and single images get worse (README, the
+    learning bench), so it stays off."""
     input_mean: tuple[float, float, float] = (0.485, 0.456, 0.406)
     """Per-channel mean for the resnet_variant trunk (ImageNet statistics, the ResNet convention). Not
     used by efficientnet_lite0, which always takes mean = std = 0.5, what its ImageNet weights expect."""

@@ -1099,10 +1099,11 @@ $defs:
       normalize_intensity:
         type: boolean
         description: 'Each pixel divided by its intensity before the trunk (vpdr.models.backbone.normalize_intensity):
-          Lambertian shading and cast shadows removed, the surface''s colour and the outline kept. Why:
-          with one random sun per video (config/learn.yaml''s data), stage 1 ties its frame to the sun''s
-          direction, a frame of its own per video (benchmarks/bench_frame_cues.py; README, the learning
-          bench).'
+          Lambertian shading and cast shadows removed, the surface''s colour and the outline kept. Tried
+          because with one random sun per video (config/learn.yaml''s data) stage 1 ties its frame to
+          the sun''s direction, a frame of its own per video (benchmarks/bench_frame_cues.py). Measured
+          not to remove that cue: the frame still follows the sun and single images get worse (README,
+          the learning bench), so it stays off.'
         default: false
       input_mean:
         type: array

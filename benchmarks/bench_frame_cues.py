@@ -18,7 +18,10 @@ the room's yaw), ``Rz(-c_s) Q_s`` would be the same for every sequence. Per cue 
 spread of the gauges (median pairwise angle, deg) before and after that correction, the same after
 the cue values are shuffled across sequences (median and 5th percentile of ``--permutations``
 draws) and ``p``: the share of shuffles whose spread is at most the observed one. ``none`` is the
-spread of Q_s itself; a shared frame has a small one.
+spread of Q_s itself; a shared frame has a small one. ``answer_range_within`` and
+``truth_range_within``: per sequence, the median angle of the answers (and of the true rotations) to
+their mean, the median over sequences; a network that has not fitted its videos answers in a
+narrower range than the truth's.
 """
 
 from __future__ import annotations
@@ -47,6 +50,12 @@ def spread(Q: np.ndarray) -> float:
     """Median pairwise angle (deg) of rotations Q (N, 3, 3)."""
     a, b = np.triu_indices(len(Q), 1)
     return float(np.degrees(np.median(geodesic_angle(Q[a], Q[b]))))
+
+
+def around_mean(R: np.ndarray) -> float:
+    """Median angle (deg) of rotations R (N, 3, 3) to their mean rotation (SciPy's chordal mean)."""
+    mean = Rotation.from_matrix(R).mean().as_matrix()
+    return float(np.degrees(np.median(geodesic_angle(R, np.broadcast_to(mean, R.shape)))))
 
 
 def scene_cues(synth: Path, names: list[str]) -> dict[str, np.ndarray]:
@@ -93,12 +102,17 @@ def main(argv=None) -> None:
         # how well one gauge explains each sequence's answers (a frame of its own, per video)
         within = np.median([np.degrees(np.median(geodesic_angle(P[d["seq"] == s], d["R_gt"][d["seq"] == s] @ q)))
                             for s, q in zip(seqs, Q, strict=True)])
+        # how far the answers of one video range (a network stuck on a near-constant answer per
+        # video fits none of its pairs) against the truth's range over the same frames
+        ranges = {k: float(np.median([around_mean(X[d["seq"] == s]) for s in seqs]))
+                  for k, X in (("answer_range_within", P), ("truth_range_within", d["R_gt"]))}
         cues = scene_cues(synth, [names[s] for s in seqs])
         for r in cue_rows(Q, cues, a.permutations, a.seed):
             rows.append({"category": a.category, "setting": a.setting, "split": label,
-                         "n_sequences": len(seqs), "within_sequence_e_R": float(within), **r,
+                         "n_sequences": len(seqs), "within_sequence_e_R": float(within), **ranges, **r,
                          "checkpoint": str(a.checkpoint.name), "cpu": cpu_name()})
-    keys = ["category", "setting", "split", "n_sequences", "within_sequence_e_R", "cue", "spread",
+    keys = ["category", "setting", "split", "n_sequences", "within_sequence_e_R", "answer_range_within",
+            "truth_range_within", "cue", "spread",
             "spread_shuffled_median", "spread_shuffled_p05", "p", "checkpoint", "cpu"]
     rows = (other_settings(a.out, a.setting) if a.append else []) + rows
     print(write_csv(a.out, rows, keys))

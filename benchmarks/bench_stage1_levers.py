@@ -6,7 +6,7 @@ DAG; its configs named the way the run was made)::
     python benchmarks/bench_stage1_levers.py --workdir RUN --setting NAME
         --configfile config.yaml config/learn.yaml OVERLAY.yaml
         [--set train.w_T=0 augment.enabled=false model.depth_branch=false ...]
-        [--steps 1000] [--seed 0] [--out benchmarks/results/stage1_levers.csv] [--append]
+        [--steps 1000] [--seed 0] [--out benchmarks/results/stage1_levers.csv] [--append] [--score-only]
 
 The frozen-feature probe (``bench_relative_probe.py``) fits the training pairs with stage 1's loss
 and batch where stage 1 itself stays at ~90 deg. This script trains the real stage 1
@@ -80,6 +80,8 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="benchmarks/results/stage1_levers.csv")
     ap.add_argument("--append", action="store_true", help="replace only this --setting's rows of --out")
+    ap.add_argument("--score-only", action="store_true",
+                    help="score the run's existing stage1.pt and losses.csv without training (seconds left empty)")
     a = ap.parse_args(argv)
     cfg = merged_config(a.configfile, a.overrides + ([f"train.steps={a.steps}"] if a.steps else []))
     model_cfg = from_dict(ModelConfig, cfg.get("model"), "model")
@@ -94,9 +96,14 @@ def main(argv=None) -> None:
     run.mkdir(parents=True, exist_ok=True)
     out = run / "stage1.pt"
     t = time.perf_counter()
-    train_stage1(stores, out, model_cfg, train_cfg, aug_cfg, seed=a.seed, log_csv=run / "losses.csv",
-                 clouds=clouds)
-    seconds = time.perf_counter() - t
+    if a.score_only:
+        if not out.exists():
+            raise FileNotFoundError(f"{out}: no checkpoint to score; run without --score-only to train it")
+        seconds = float("nan")
+    else:
+        train_stage1(stores, out, model_cfg, train_cfg, aug_cfg, seed=a.seed, log_csv=run / "losses.csv",
+                     clouds=clouds)
+        seconds = time.perf_counter() - t
     log = read_loss_csv(run / "losses.csv")
     n = len(log["step"])
     k = max(1, n // 5)

@@ -224,3 +224,26 @@ for s in full_nodepth full_noprob full_seed1 plus_jitters_seed1; do
     python_bench --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_ablation_$s" --methods vpdr \
         --vpdr-checkpoint "$RUNS/no_scene_cues/levers/$s/stage1.pt"
 done
+# 15. a third seed (2) of every ablation, seed 1 of full with twice the steps, VPNet with VpDR-Net's crop
+#     and colour jitters, and how far each checkpoint's answers range within a video (bench_frame_cues)
+"${LEVERS[@]}" "${FULL[@]}" --seed 2 --setting full_seed2
+"${LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOBG[@]}" --seed 2 --setting plus_jitters_seed2
+"${LEVERS[@]}" "${FULL[@]}" model.depth_branch=false --seed 2 --setting full_nodepth_seed2
+"${LEVERS[@]}" "${FULL[@]}" train.prob=false --seed 2 --setting full_noprob_seed2
+LEVERS_4000=("${LEVERS[@]}"); LEVERS_4000[5]=4000   # --steps 4000
+"${LEVERS_4000[@]}" "${FULL[@]}" --seed 1 --setting full_seed1_4000_steps
+for s in full_seed2 plus_jitters_seed2 full_nodepth_seed2 full_noprob_seed2 full_seed1_4000_steps; do
+    python_bench --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_ablation_$s" --methods vpdr \
+        --vpdr-checkpoint "$RUNS/no_scene_cues/levers/$s/stage1.pt"
+done
+printf 'train: {colour_jitter: 0.1, crop_scale_jitter: 0.1, crop_centre_jitter: 0.05}\nbaselines: {colour_jitter: 0.1}\n' \
+    > "$RUNS/vpnet_jitters.yaml"
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/stage1_fit.yaml" "$ROOT/$RUNS/vpnet_jitters.yaml" \
+    --forcerun train_vpnet --rerun-triggers mtime --directory "$RUNS/no_scene_cues" results/models/car/vpnet_supervised/model.pt
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit_vpnet_grid_jitters \
+    --methods vpnet_supervised
+for s in plus_jitters_warp_store_depth full_seed1 plus_jitters_seed1 plus_jitters_seed2 full_nodepth full_noprob \
+         full_seed2 full_nodepth_seed2 full_noprob_seed2 full_seed1_4000_steps; do
+    "${CUES[@]}" --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_$s" \
+        --checkpoint "$RUNS/no_scene_cues/levers/$s/stage1.pt"
+done

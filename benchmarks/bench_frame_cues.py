@@ -102,8 +102,8 @@ def main(argv=None) -> None:
         # how well one gauge explains each sequence's answers (a frame of its own, per video)
         within = np.median([np.degrees(np.median(geodesic_angle(P[d["seq"] == s], d["R_gt"][d["seq"] == s] @ q)))
                             for s, q in zip(seqs, Q, strict=True)])
-        # how far the answers of one video range (a network stuck on a near-constant answer per
-        # video fits none of its pairs) against the truth's range over the same frames
+        # how far the answers of one video range against the truth's range over the same frames
+        # (the runs that do not fit their pairs answer in a narrower one)
         ranges = {k: float(np.median([around_mean(X[d["seq"] == s]) for s in seqs]))
                   for k, X in (("answer_range_within", P), ("truth_range_within", d["R_gt"]))}
         cues = scene_cues(synth, [names[s] for s in seqs])

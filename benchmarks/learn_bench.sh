@@ -236,6 +236,10 @@ for s in full_seed2 plus_jitters_seed2 full_nodepth_seed2 full_noprob_seed2 full
     python_bench --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_ablation_$s" --methods vpdr \
         --vpdr-checkpoint "$RUNS/no_scene_cues/levers/$s/stage1.pt"
 done
+#     Phi_vp pooled globally (model.vp_pool: 1) in the NoAug setting, seed 0 (plus_jitters with 1 cell)
+"${LEVERS[@]}" "${BASE[@]/model.vp_pool=3/model.vp_pool=1}" augment.enabled=false "${NOBG[@]}" --setting plus_jitters_vp_pool1
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_stage1_fit_jitters_vp_pool1 --methods vpdr \
+    --vpdr-checkpoint "$RUNS/no_scene_cues/levers/plus_jitters_vp_pool1/stage1.pt"
 printf 'train: {colour_jitter: 0.1, crop_scale_jitter: 0.1, crop_centre_jitter: 0.05}\nbaselines: {colour_jitter: 0.1}\n' \
     > "$RUNS/vpnet_jitters.yaml"
 "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/stage1_fit.yaml" "$ROOT/$RUNS/vpnet_jitters.yaml" \

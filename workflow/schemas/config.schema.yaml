@@ -1181,8 +1181,10 @@ $defs:
           layer: 1 = global average pooling (the paper). A grid keeps where things are in the crop (a
           car''s front is left or right): on frozen ImageNet features of the learning bench, the relative
           loss fits its pairs to 6.6 deg with a 3x3 grid and 14.4 deg with global pooling (benchmarks/bench_relative_probe.py
-          --grid). VPNet''s head pools the same way. Not yet compared with 1 cell in VpDR-Net itself (README,
-          the learning bench), so no preset sets it.'
+          --grid). VPNet''s head pools the same way. In VpDR-Net itself (stage 1 on the learning bench''s
+          no-scene-cues data, data_off + jitters, one seed): with 3x3 it fits its pairs (batches 9.0 deg,
+          single images 29.3), with 1 cell it does not (57.9, 105.1); README, the learning bench. No preset
+          sets it yet.'
         default: 1
       rotation:
         type: string

@@ -95,12 +95,12 @@ def main(argv=None) -> None:
     run = a.workdir / "levers" / a.setting
     run.mkdir(parents=True, exist_ok=True)
     out = run / "stage1.pt"
-    t = time.perf_counter()
     if a.score_only:
         if not out.exists():
             raise FileNotFoundError(f"{out}: no checkpoint to score; run without --score-only to train it")
         seconds = float("nan")
     else:
+        t = time.perf_counter()
         train_stage1(stores, out, model_cfg, train_cfg, aug_cfg, seed=a.seed, log_csv=run / "losses.csv",
                      clouds=clouds)
         seconds = time.perf_counter() - t

@@ -230,8 +230,7 @@ done
 "${LEVERS[@]}" "${BASE[@]}" augment.enabled=false "${NOBG[@]}" --seed 2 --setting plus_jitters_seed2
 "${LEVERS[@]}" "${FULL[@]}" model.depth_branch=false --seed 2 --setting full_nodepth_seed2
 "${LEVERS[@]}" "${FULL[@]}" train.prob=false --seed 2 --setting full_noprob_seed2
-LEVERS_4000=("${LEVERS[@]}"); LEVERS_4000[5]=4000   # --steps 4000
-"${LEVERS_4000[@]}" "${FULL[@]}" --seed 1 --setting full_seed1_4000_steps
+"${LEVERS[@]}" "${FULL[@]}" --steps 4000 --seed 1 --setting full_seed1_4000_steps   # the later --steps wins
 for s in full_seed2 plus_jitters_seed2 full_nodepth_seed2 full_noprob_seed2 full_seed1_4000_steps; do
     python_bench --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_ablation_$s" --methods vpdr \
         --vpdr-checkpoint "$RUNS/no_scene_cues/levers/$s/stage1.pt"

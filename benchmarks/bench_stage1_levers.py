@@ -17,6 +17,8 @@ merged config, so the probe's differences can be moved into stage 1 one at a tim
   last 20% of the steps (the pairs' fit as trained, training mode, augmented views);
 - ``train_e_R_rel``: median over training sequences of the checkpoint's own e_R^rel (eval mode,
   centred crops);
+- ``seed_chosen``, ``restart_scores``: with ``train.restarts``, the seed the run went on with and
+  each restart's ``seed:score`` (median batch e_R^rel over the last quarter of its steps);
 - the probe's figures on its crops (true mask box x1.1, 96x128 as the network's input): training
   pairs, training frames after one rotation, held-out frames, single images (also with the posest
   protocol), cross-sequence e_R^rel of held-out frames, the spread of per-sequence gauges, flip rates.
@@ -116,6 +118,9 @@ def main(argv=None) -> None:
            "batch_e_R_rel_last": float(np.median(log["e_R_rel_deg_med"][-k:])),
            "train_e_R_rel": float(np.median(list(ck["train_e_R_rel_deg"].values())))
            if ck.get("train_e_R_rel_deg") else float("nan"),
+           # with train.restarts: the seed stage 1 went on with and every restart's score (its batches)
+           "seed_chosen": ck.get("seed", a.seed),
+           "restart_scores": " ".join(f"{k}:{v:.1f}" for k, v in ck.get("restarts", {}).items()),
            **scores(P, d), "seconds": seconds, "cpu": cpu_name()}
     print(row, flush=True)
     write_csv(a.out, (other_settings(a.out, a.setting) if a.append else []) + [row])

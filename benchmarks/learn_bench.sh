@@ -250,3 +250,12 @@ for s in plus_jitters_warp_store_depth full_seed1 plus_jitters_seed1 plus_jitter
     "${CUES[@]}" --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_$s" \
         --checkpoint "$RUNS/no_scene_cues/levers/$s/stage1.pt"
 done
+# 16. restarts (train.restarts: 3 runs of 1000 steps, the one whose training batches fit best goes on
+#     to 2000): full with seeds 0-2, each restart's seeds derived from the run's
+for s in 0 1 2; do
+    "${LEVERS[@]}" "${FULL[@]}" train.restarts=3 train.restart_steps=1000 --seed $s --setting "full_restarts3_seed$s"
+    python_bench --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_ablation_full_restarts3_seed$s" \
+        --methods vpdr --vpdr-checkpoint "$RUNS/no_scene_cues/levers/full_restarts3_seed$s/stage1.pt"
+    "${CUES[@]}" --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_full_restarts3_seed$s" \
+        --checkpoint "$RUNS/no_scene_cues/levers/full_restarts3_seed$s/stage1.pt"
+done

@@ -47,6 +47,11 @@ class TrainConfig:
     trunk_lr_scale: float = 1.0  # the trunk's learning rate = this times ``lr`` (0 = frozen trunk): a
     #   pretrained trunk fine-tuned at the heads' rate can fit the training scenes instead (learning bench)
     freeze_trunk_bn: bool = False  # keep the trunk's batch-norm statistics (a pretrained trunk's ImageNet ones)
+    restarts: int = 1  # stage 1 starts this many runs (the first with the run's seed, the others with
+    #   seeds derived from it) and goes on with the one whose training pairs fit best after
+    #   ``restart_steps`` (median batch e_R^rel of their last quarter): whether stage 1 leaves its
+    #   plateau depends on the seed (README "Restarts"); costs (restarts - 1) * restart_steps steps
+    restart_steps: int = 0  # steps of each restart before the choice (needed when restarts > 1)
     grad_clip: float = 10.0  # clip the gradient norm (robustness to gross SfM errors; 0 = off)
     # --- loss weights (the paper: "set empirically to achieve convergence") ---
     w_R: float = 1.0  # rotation loss L_R (or l_R)
@@ -104,6 +109,11 @@ class TrainConfig:
                      "log_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"train.{name}: must be >= 1, got {getattr(self, name)!r}")
+        if int(self.restarts) < 1:
+            raise ValueError(f"train.restarts: must be >= 1, got {self.restarts!r}")
+        if self.restarts > 1 and not 1 <= self.restart_steps < self.steps:
+            raise ValueError(f"train.restart_steps: with train.restarts > 1 it must be in [1, train.steps = "
+                             f"{self.steps}), got {self.restart_steps!r}")
         if not 0.0 <= self.decay_last < 1.0:
             raise ValueError(f"train.decay_last: expected [0, 1), got {self.decay_last}")
         if self.trunk_lr_scale < 0:

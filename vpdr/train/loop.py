@@ -215,7 +215,8 @@ def read_loss_csv(path) -> dict[str, np.ndarray]:
 def fit(*, desc: str, model: torch.nn.Module, params: list, data: torch.utils.data.Dataset, n_steps: int,
         step_fn: Callable[[int, dict], tuple[torch.Tensor, dict]], cfg, resumable: Resumable, log_csv,
         stateful: dict | None = None, on_fresh_start: Callable[[], None] | None = None,
-        set_mode: Callable[[], None] | None = None, stop_after: int | None = None) -> int:
+        set_mode: Callable[[], None] | None = None, stop_after: int | None = None,
+        stop_at: int | None = None) -> int:
     """The optimization loop shared by both stages, resumable from its periodic checkpoints.
 
     Args:
@@ -232,9 +233,12 @@ def fit(*, desc: str, model: torch.nn.Module, params: list, data: torch.utils.da
         on_fresh_start: called when no checkpoint is resumed (e.g. stage 2's bias initialization).
         set_mode: puts the model in its training mode (default ``model.train()``).
         stop_after: stop after this many steps of this call, without the final step count (tests).
+        stop_at: stop once ``stop_at`` steps are done in total and save a resume checkpoint there, so
+            that a later call with the same ``resumable`` continues exactly (stage 1's restarts).
 
     Returns:
-        The number of steps done in total (``n_steps`` unless ``stop_after`` cut the run short).
+        The number of steps done in total (``n_steps`` unless ``stop_after`` or ``stop_at`` cut the
+        run short).
     """
     stateful = stateful or {}
     opt = make_optimizer(params, cfg)
@@ -263,6 +267,8 @@ def fit(*, desc: str, model: torch.nn.Module, params: list, data: torch.utils.da
     for step, batch in zip(bar, loader, strict=False):
         if stop_after is not None and step - start >= stop_after:
             break
+        if stop_at is not None and step >= stop_at:
+            break
         t1 = time.perf_counter()
         t_data += t1 - tick
         if cfg.decay_last > 0 and step == decay_at:
@@ -286,7 +292,7 @@ def fit(*, desc: str, model: torch.nn.Module, params: list, data: torch.utils.da
             losses.write({"step": step, "lr": opt.param_groups[0]["lr"], "loss": float(loss.detach()),
                           **stats, "seconds": time.perf_counter() - t0})
         last = step + 1
-        if last % cfg.checkpoint_every == 0 and last < n_steps:
+        if (last % cfg.checkpoint_every == 0 or last == stop_at) and last < n_steps:
             resumable.save(model, model.config, last, optimizer=opt.state_dict(),
                            scheduler=sched.state_dict(), window=window,
                            **{k: o.state_dict() for k, o in stateful.items()})

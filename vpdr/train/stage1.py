@@ -21,6 +21,7 @@ up-projection dominates), augmentation ~0.08 s (extra forward + warp), data ~0.0
 from __future__ import annotations
 
 import logging
+import shutil
 import time
 from pathlib import Path
 
@@ -35,7 +36,16 @@ from vpdr.losses import ScaleTracker, depth_nll, viewpoint_loss
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train.checkpoint import save_checkpoint
 from vpdr.train.config import TrainConfig
-from vpdr.train.loop import Resumable, colour_jitter, fit, run_signature, step_generator, train_mode, trunk_param_groups
+from vpdr.train.loop import (
+    Resumable,
+    colour_jitter,
+    fit,
+    read_loss_csv,
+    run_signature,
+    step_generator,
+    train_mode,
+    trunk_param_groups,
+)
 from vpdr.train.monitor import relative_rotation_errors
 
 log = logging.getLogger(__name__)
@@ -157,6 +167,53 @@ def training_intrinsics(stores, height: int, width: int, data: PairBatches | Non
     return np.median(np.concatenate(Ks), axis=0).tolist()
 
 
+def restart_seeds(seed: int, n: int) -> list[int]:
+    """The seeds of stage 1's ``n`` restarts: ``seed`` first (so one restart is the plain run), then
+    seeds derived from it with NumPy's ``SeedSequence``."""
+    return [seed] + [int(np.random.SeedSequence([seed, k]).generate_state(1)[0] % 2**31) for k in range(1, n)]
+
+
+def restart_paths(out_path, log_csv, k: int) -> tuple[Path, Path]:
+    """Restart ``k``'s resume checkpoint (next to ``out_path``; removed at the end) and loss CSV (next
+    to ``log_csv``, else next to ``out_path``; kept as a log)."""
+    out_path = Path(out_path)
+    csv = Path(log_csv) if log_csv is not None else out_path.with_suffix(".csv")
+    return out_path.with_suffix(f".restart{k}.pt"), csv.with_name(f"{csv.stem}.restart{k}{csv.suffix}")
+
+
+def restart_window(restart_steps: int) -> tuple[int, int]:
+    """Steps [first, last) whose batches score a restart: the last quarter of its steps."""
+    return restart_steps - max(1, restart_steps // 4), restart_steps
+
+
+def restart_score(log_csv, restart_steps: int) -> float:
+    """How well a restart fits its own training pairs: the median of its logged batch e_R^rel (deg)
+    over :func:`restart_window` (training batches only: nothing held out)."""
+    log_rows = read_loss_csv(log_csv)
+    first, last = restart_window(restart_steps)
+    keep = (log_rows["step"] >= first) & (log_rows["step"] < last)
+    return float(np.median(log_rows["e_R_rel_deg_med"][keep]))
+
+
+def choose_restart(run, seed: int, cfg: TrainConfig, out_path, log_csv) -> tuple[int, dict[int, float]]:
+    """Train ``cfg.restarts`` runs for ``cfg.restart_steps`` steps each (``run(seed, resume, csv,
+    stop_at=...)``, each resumable) and pick the one with the lowest :func:`restart_score`.
+
+    Returns:
+        (the chosen seed, {seed: score} of every restart in order).
+    """
+    scores = {}
+    for k, s in enumerate(restart_seeds(seed, cfg.restarts)):
+        ckpt, csv = restart_paths(out_path, log_csv, k)
+        run(s, ckpt, csv, stop_at=cfg.restart_steps)
+        scores[s] = restart_score(csv, cfg.restart_steps)
+        log.info("stage 1 restart %d/%d (seed %d): batch e_R^rel %.1f deg over steps [%d, %d)", k + 1,
+                 cfg.restarts, s, scores[s], *restart_window(cfg.restart_steps))
+    best = min(scores, key=scores.get)
+    log.info("stage 1 goes on with seed %d (restart scores %s)", best, {k: round(v, 1) for k, v in scores.items()})
+    return best, scores
+
+
 def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
                  aug_cfg: AugmentConfig | None = None, seed: int = 0, log_csv=None, ckpt_path=None,
                  stop_after: int | None = None, clouds=None) -> Path:
@@ -186,23 +243,42 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
         raise ValueError(f"train_stage1: two stores share a <category>/<sequence> name: {names}")
     views = data_config(model_cfg, cfg)
     clouds = [Path(c) for c in clouds] if clouds is not None and views.needs_clouds else None
-    resumable = Resumable(ckpt_path or out_path.with_suffix(".resume.pt"),
-                          run_signature(stores=stores, model=model_cfg, train=cfg, augment=aug_cfg, seed=seed,
-                                        stage=1, **({"clouds": clouds} if clouds else {})))
-    torch.manual_seed(seed)
-    model = VpDRNet(model_cfg)
-    params = trunk_param_groups(model, ("pcl.",), cfg.trunk_lr_scale)
-    scale = ScaleTracker(cfg.scale_momentum)
-    data = PairBatches(stores, views, seed=seed, n_steps=cfg.steps, clouds=clouds)
+    resume_path = Path(ckpt_path) if ckpt_path else out_path.with_suffix(".resume.pt")
 
-    def step_fn(step, batch):
-        return stage1_step(model, batch, [names[i] for i in batch["seq"].tolist()], scale, cfg, aug_cfg, seed,
-                           step)
+    def signature(run_seed: int) -> str:
+        return run_signature(stores=stores, model=model_cfg, train=cfg, augment=aug_cfg, seed=run_seed, stage=1,
+                             **({"clouds": clouds} if clouds else {}))
+
+    def run(run_seed: int, resume: Path, csv, stop_at: int | None = None, stop_after: int | None = None):
+        resumable = Resumable(resume, signature(run_seed))
+        torch.manual_seed(run_seed)
+        model = VpDRNet(model_cfg)
+        params = trunk_param_groups(model, ("pcl.",), cfg.trunk_lr_scale)
+        scale = ScaleTracker(cfg.scale_momentum)
+        data = PairBatches(stores, views, seed=run_seed, n_steps=cfg.steps, clouds=clouds)
+
+        def step_fn(step, batch):
+            return stage1_step(model, batch, [names[i] for i in batch["seq"].tolist()], scale, cfg, aug_cfg,
+                               run_seed, step)
+
+        last = fit(desc="stage 1", model=model, params=params, data=data, n_steps=cfg.steps, step_fn=step_fn,
+                   cfg=cfg, resumable=resumable, log_csv=csv, stateful={"scale": scale},
+                   set_mode=lambda: train_mode(model, cfg.freeze_trunk_bn), stop_after=stop_after,
+                   stop_at=stop_at)
+        return model, scale, data, resumable, last
 
     t0 = time.perf_counter()
-    last = fit(desc="stage 1", model=model, params=params, data=data, n_steps=cfg.steps, step_fn=step_fn,
-               cfg=cfg, resumable=resumable, log_csv=log_csv, stateful={"scale": scale},
-               set_mode=lambda: train_mode(model, cfg.freeze_trunk_bn), stop_after=stop_after)
+    restarts = {}
+    if cfg.restarts > 1:
+        # Whether stage 1 leaves its plateau depends on the seed alone (the learning bench: 2 seeds of
+        # 3 fit); so several seeds start, and the one whose training pairs fit best goes on.
+        seed, restarts = choose_restart(run, seed, cfg, out_path, log_csv)
+        if Resumable(resume_path, signature(seed)).load() is None:  # else the continuation resumes
+            ckpt, csv = restart_paths(out_path, log_csv, list(restarts).index(seed))
+            shutil.copyfile(ckpt, resume_path)
+            if log_csv is not None:
+                shutil.copyfile(csv, log_csv)
+    model, scale, data, resumable, last = run(seed, resume_path, log_csv, stop_after=stop_after)
     if last < cfg.steps:
         return out_path  # stopped early on purpose (stop_after): no final checkpoint
     model.eval()
@@ -218,7 +294,10 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
         "stage": 1, "scale": scale.state_dict(), "sequences": names,
         "metric": [bool(m) for m in data.metric], "input": input_views(views),
         "K_train": training_intrinsics(stores, model_cfg.height, model_cfg.width, data),
-        "train_e_R_rel_deg": e_R, "seconds": time.perf_counter() - t0})
+        "train_e_R_rel_deg": e_R, "seconds": time.perf_counter() - t0, "seed": seed,
+        "restarts": restarts})
     resumable.remove()
+    for k in range(len(restarts)):
+        restart_paths(out_path, log_csv, k)[0].unlink(missing_ok=True)
     log.info("stage 1 done: %d steps in %.0f s", cfg.steps, time.perf_counter() - t0)
     return out_path

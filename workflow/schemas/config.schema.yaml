@@ -1325,6 +1325,17 @@ $defs:
         type: boolean
         description: keep the trunk's batch-norm statistics (a pretrained trunk's ImageNet ones)
         default: false
+      restarts:
+        type: integer
+        description: 'stage 1 starts this many runs (the first with the run''s seed, the others with seeds
+          derived from it) and goes on with the one whose training pairs fit best after ``restart_steps``
+          (median batch e_R^rel of their last quarter): whether stage 1 leaves its plateau depends on
+          the seed (README "Restarts"); costs (restarts - 1) * restart_steps steps'
+        default: 1
+      restart_steps:
+        type: integer
+        description: steps of each restart before the choice (needed when restarts > 1)
+        default: 0
       grad_clip:
         type: number
         description: clip the gradient norm (robustness to gross SfM errors; 0 = off)

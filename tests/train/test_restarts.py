@@ -11,7 +11,7 @@ from vpdr.augment import AugmentConfig
 from vpdr.models import ModelConfig
 from vpdr.train import TrainConfig, load_checkpoint, train_stage1
 from vpdr.train.loop import read_loss_csv
-from vpdr.train.stage1 import restart_seeds
+from vpdr.train.stage1 import restart_score, restart_seeds, restart_window
 
 # test_resume.py's small network and schedule: every piece of state takes part (augmentation from
 # step 4, a plateau window, the late learning-rate drop at step 18, after the restarts' 10 steps)
@@ -61,6 +61,14 @@ def test_restarts_go_on_with_the_best_fit_and_equal_its_plain_run(toy_data, tmp_
     a, b = read_loss_csv(tmp_path / "r.csv"), read_loss_csv(tmp_path / "p.csv")
     for col in ("step", "lr", "loss", "loss_R", "e_R_rel_deg_med"):
         np.testing.assert_array_equal(a[col], b[col])
+
+
+def test_restart_window_always_holds_a_logged_step(tmp_path):
+    # the last quarter of 10 steps is steps 8-9; with a row every 5 steps the window widens to 5-9
+    assert restart_window(10) == (8, 10) and restart_window(10, log_every=5) == (5, 10)
+    csv = tmp_path / "r.csv"
+    csv.write_text("step,e_R_rel_deg_med\n0,90.0\n5,40.0\n")
+    assert restart_score(csv, 10, log_every=5) == 40.0
 
 
 @pytest.mark.parametrize("restart_steps", [0, 24])

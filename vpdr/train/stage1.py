@@ -181,16 +181,17 @@ def restart_paths(out_path, log_csv, k: int) -> tuple[Path, Path]:
     return out_path.with_suffix(f".restart{k}.pt"), csv.with_name(f"{csv.stem}.restart{k}{csv.suffix}")
 
 
-def restart_window(restart_steps: int) -> tuple[int, int]:
-    """Steps [first, last) whose batches score a restart: the last quarter of its steps."""
-    return restart_steps - max(1, restart_steps // 4), restart_steps
+def restart_window(restart_steps: int, log_every: int = 1) -> tuple[int, int]:
+    """Steps [first, last) whose batches score a restart: the last quarter of its steps, and at least
+    ``log_every`` steps so that the loss log has a row in it."""
+    return max(0, restart_steps - max(log_every, restart_steps // 4)), restart_steps
 
 
-def restart_score(log_csv, restart_steps: int) -> float:
+def restart_score(log_csv, restart_steps: int, log_every: int = 1) -> float:
     """How well a restart fits its own training pairs: the median of its logged batch e_R^rel (deg)
     over :func:`restart_window` (training batches only: nothing held out)."""
     log_rows = read_loss_csv(log_csv)
-    first, last = restart_window(restart_steps)
+    first, last = restart_window(restart_steps, log_every)
     keep = (log_rows["step"] >= first) & (log_rows["step"] < last)
     return float(np.median(log_rows["e_R_rel_deg_med"][keep]))
 
@@ -206,9 +207,9 @@ def choose_restart(run, seed: int, cfg: TrainConfig, out_path, log_csv) -> tuple
     for k, s in enumerate(restart_seeds(seed, cfg.restarts)):
         ckpt, csv = restart_paths(out_path, log_csv, k)
         run(s, ckpt, csv, stop_at=cfg.restart_steps)
-        scores[s] = restart_score(csv, cfg.restart_steps)
+        scores[s] = restart_score(csv, cfg.restart_steps, cfg.log_every)
         log.info("stage 1 restart %d/%d (seed %d): batch e_R^rel %.1f deg over steps [%d, %d)", k + 1,
-                 cfg.restarts, s, scores[s], *restart_window(cfg.restart_steps))
+                 cfg.restarts, s, scores[s], *restart_window(cfg.restart_steps, cfg.log_every))
     best = min(scores, key=scores.get)
     log.info("stage 1 goes on with seed %d (restart scores %s)", best, {k: round(v, 1) for k, v in scores.items()})
     return best, scores
@@ -270,7 +271,7 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
     t0 = time.perf_counter()
     restarts = {}
     if cfg.restarts > 1:
-        # Whether stage 1 leaves its plateau depends on the seed alone (the learning bench: 2 seeds of
+        # Whether stage 1 leaves its plateau varies from seed to seed (the learning bench: 2 seeds of
         # 3 fit); so several seeds start, and the one whose training pairs fit best goes on.
         seed, restarts = choose_restart(run, seed, cfg, out_path, log_csv)
         if Resumable(resume_path, signature(seed)).load() is None:  # else the continuation resumes

@@ -23,6 +23,12 @@ training views were):
   answers in a frame of its own per scene (the sun, the room) also passes with a few sequences;
 - ``heldout_object_removed_e_R``: held-out frames with the object's box filled (the held-out
   answer's own control);
+- ``object_removed_blind_p``: the share of image-blind answers whose median single-image e_R is at
+  or below ``object_removed_e_R`` (1000 answers, each the test images' own true poses shuffled: the
+  right pose distribution, no image; T_G is fitted to them as to any answer). With 50 scored images
+  a blind answer's median spreads widely (on the no-scene-cues car and chair test sets: median 125
+  deg, below 100 in a quarter of the draws), so a fixed threshold cannot tell chance from a
+  remaining cue; a small p says the filled image still carries one;
 - ``flip_rate``: share of single images more than 150 deg off (front/back confusions);
 - ``validation_single_image_e_R``, ``validation_flip_rate``: the same single-image protocol on
   *training-split* instances no model trained on (the held-out sequences' objects, then never-filmed
@@ -60,7 +66,8 @@ COLUMNS = ["category", "method", "setting", "single_image_e_R", "heldout_e_R", "
            "object_removed_e_R", "flip_rate", "training_stores", "n_train_sequences", "n_single_images",
            "n_heldout_frames", "validation_single_image_e_R", "validation_flip_rate",
            "single_image_e_R_ci90", "validation_single_image_e_R_ci90", "n_validation_images",
-           "heldout_e_R_loso", "heldout_object_removed_e_R"]
+           "heldout_e_R_loso", "heldout_object_removed_e_R", "object_removed_blind_p"]
+BLIND_DRAWS = 1000
 
 
 def median_ci90(e: np.ndarray, seed: int = 0) -> str:
@@ -120,6 +127,14 @@ def predict(method: str, model, images: np.ndarray, K: np.ndarray) -> tuple[np.n
     return p["R"].astype(np.float64), p["T"].astype(np.float64)
 
 
+def blind_medians(ts, metric: bool, n: int = BLIND_DRAWS, seed: int = 0) -> np.ndarray:
+    """(n,) median e_R (deg) of image-blind answers on the single-image protocol: each answer is the
+    test set's true poses in a seeded random order (T_G fitted to it as to a network's answer)."""
+    rng = np.random.default_rng(seed)
+    return np.array([np.median(absolute_errors(ts, ts.R[p], ts.T[p], metric)[0])
+                     for p in (rng.permutation(len(ts.R)) for _ in range(n))])
+
+
 def cross_sequence_pairs(group: np.ndarray, max_pairs: int, rng: np.random.Generator) -> np.ndarray:
     """(P, 2) index pairs i < j whose frames come from different sequences (a seeded subset)."""
     i, j = np.triu_indices(len(group), k=1)
@@ -158,6 +173,7 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
     views = checkpoint_views(ckpts)
     kinds = sorted(p.name for p in (workdir / "results" / "stores").iterdir() if (p / category).is_dir())
     stores = "+".join(kinds)  # oracle (the generator's cameras in a random gauge) or recon
+    blind = blind_medians(single, metric, seed=seed)
     rows = []
     for method, path in ckpts.items():
         model = load_vpdr(path) if method == "vpdr" else load_vpnet(path)
@@ -191,6 +207,7 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
             "validation_single_image_e_R_ci90": median_ci90(e_val, seed), "n_validation_images": len(e_val),
             "heldout_e_R_loso": float(np.median(e_loso)),
             "heldout_object_removed_e_R": float(np.median(e_held_removed)),
+            "object_removed_blind_p": float(np.mean(blind <= np.median(e_removed))),
         })
         print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
               flush=True)

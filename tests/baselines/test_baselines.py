@@ -17,6 +17,35 @@ def test_euler_bins_round_trip_within_half_a_bin(rng):
     np.testing.assert_array_equal(matrix_to_bins(R2), matrix_to_bins(R))
 
 
+def test_viewpoint_angles_turn_a_front_back_flip_into_an_azimuth_change(rng):
+    """baselines.vpnet_angles: viewpoint: for upright cameras round an object, turning the object by
+    180 deg about the vertical moves the azimuth bin by half a turn and leaves the other two bins;
+    in the camera convention the same flip changes all three angles. Both round-trip within half a
+    bin per angle."""
+    from vpdr.geometry import level_camera, look_at
+
+    az = rng.uniform(0, 2 * np.pi, 300)
+    el = rng.uniform(0.1, 0.6, 300)
+    eye = 3 * np.stack([np.cos(az) * np.cos(el), np.sin(az) * np.cos(el), np.sin(el)], 1)
+    R, _ = look_at(eye, np.zeros(3))
+    ring = np.stack([np.cos(az), np.sin(az), 0 * az], 1)
+    F = level_camera(look_at(ring, np.zeros(3))[0])  # horizontal cameras: up is exactly world z
+    assert np.rad2deg(geodesic_angle(level_camera(R)[None], F[None]))[0] < 3.0  # the tilted ones agree
+    flip = np.diag([-1.0, -1.0, 1.0])  # 180 deg about world z
+    b, bf = matrix_to_bins(R, 24, F), matrix_to_bins(R @ flip, 24, F)
+    np.testing.assert_array_equal(bf[:, :2], b[:, :2])
+    np.testing.assert_array_equal((bf[:, 2] - b[:, 2]) % 24, 12)
+    c, cf = matrix_to_bins(R), matrix_to_bins(R @ flip)
+    assert np.mean((c != cf).all(1)) > 0.5
+    for frame in (None, F):
+        R2 = bins_to_matrix(matrix_to_bins(R, 24, frame), 24, frame)
+        assert np.rad2deg(geodesic_angle(R, R2)).max() < 3 * 7.5 + 1e-6
+        np.testing.assert_array_equal(matrix_to_bins(R2, 24, frame), matrix_to_bins(R, 24, frame))
+    # an upright camera's in-plane angle sits at a bin centre, not on an edge
+    assert np.median(np.rad2deg(geodesic_angle(R, bins_to_matrix(b, 24, F)))) < \
+        np.median(np.rad2deg(geodesic_angle(R, bins_to_matrix(c))))
+
+
 def test_vpnet_shapes_and_loss_decreases():
     torch.manual_seed(0)
     net = VPNet(ModelConfig(height=32, width=32, base_width=8))
@@ -55,6 +84,36 @@ def test_vpnet_grid_pooling_sees_where_things_are():
             logits[pool] = net(torch.zeros(2, 3, 32, 32))["logits"]
     torch.testing.assert_close(logits[1][0], logits[1][1])
     assert (logits[3][0] - logits[3][1]).abs().max() > 1e-3
+
+
+def test_vpnet_phi_vp_head_is_vpdr_nets_phi_vp():
+    """baselines.vpnet_head: phi_vp: VPNet's layers between trunk and output are VpDR-Net's hypercolumn
+    and Phi_vp blocks, name for name and shape for shape, computing the same features from the same
+    weights (so that a frozen-trunk comparison trains the same layers in both networks)."""
+    from vpdr.models import VpDRNet
+
+    cfg = ModelConfig(height=32, width=32, base_width=8, hc_channels=16, vp_channels=(16, 24, 24), vp_pool=3)
+    torch.manual_seed(0)
+    vpdr = VpDRNet(cfg, load_pretrained=False).eval()
+    torch.manual_seed(1)
+    vp = VPNet(cfg, load_pretrained=False, head="phi_vp").eval()
+    src = vpdr.state_dict()
+    shared = {k: v for k, v in vp.state_dict().items() if not k.startswith("head.")}
+    names = {k: k.replace("blocks.", "vp.blocks.", 1) if k.startswith("blocks.") else k for k in shared}
+    assert all(src[names[k]].shape == v.shape for k, v in shared.items())
+    assert any(k.startswith("hypercolumn.") for k in shared) and any(k.startswith("blocks.") for k in shared)
+    vp.load_state_dict({**vp.state_dict(), **{k: src[names[k]] for k in shared}})
+    assert vp.head.in_features == 24 * 3**2
+    seen = {}  # the pooled features each network's output layer reads
+    vpdr.vp.fc.register_forward_hook(lambda m, i, o: seen.update(vpdr=i[0]))
+    vp.head.register_forward_hook(lambda m, i, o: seen.update(vpnet=i[0]))
+    x = torch.rand(2, 3, 32, 32)
+    with torch.no_grad():
+        vpdr(x), vp(x)
+    assert seen["vpnet"].shape == (2, 24 * 9)
+    torch.testing.assert_close(seen["vpnet"], seen["vpdr"], rtol=0, atol=0)
+    with pytest.raises(ValueError, match="head must be one of"):
+        VPNet(cfg, load_pretrained=False, head="mlp")
 
 
 def test_berhu_hand_computed():

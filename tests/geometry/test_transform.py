@@ -5,6 +5,7 @@ from vpdr.geometry import (
     camera_centre,
     compose_poses,
     invert_pose,
+    level_camera,
     look_at,
     random_rotation,
     relative_pose,
@@ -53,3 +54,19 @@ def test_look_at_points_the_optical_axis_at_the_target():
     up = transform_points(R, T, np.array([[0.0, 0.0, 1.0]]))[0] - p
     assert up[1] < 0
     np.testing.assert_allclose(camera_centre(R, T), [3.0, 0.0, 1.0], atol=1e-12)
+
+
+def test_level_camera_finds_the_up_of_a_walk_around_in_any_gauge(rng):
+    """Cameras round an object, world y up (not z), seen through a random rotation of the world: the
+    level camera's -y axis is the walk-around's up, its rows orthonormal and right-handed."""
+    az = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    eye = np.stack([3 * np.cos(az), 1.0 + 0.3 * np.sin(3 * az), 3 * np.sin(az)], 1)
+    R, _ = look_at(eye, np.zeros(3), up=(0.0, 1.0, 0.0))
+    G = random_rotation(rng, 1)[0]  # world -> gauge: the cameras become R G^T
+    F = level_camera(R @ G.T)
+    np.testing.assert_allclose(F @ F.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(F) > 0
+    up = G @ np.array([0.0, 1.0, 0.0])
+    assert np.rad2deg(np.arccos(np.clip(-F[1] @ up, -1, 1))) < 2.0  # tilts of +-0.3 average out
+    with np.testing.assert_raises(ValueError):
+        level_camera(np.concatenate([R, R @ np.diag([1.0, -1.0, -1.0])]))  # half upside down: no up

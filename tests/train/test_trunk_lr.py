@@ -85,17 +85,30 @@ def test_frozen_batch_norm_keeps_running_statistics():
     assert head_bn and any(not torch.equal(before[k], after[k]) for k in head_bn)  # heads still adapt
 
 
-def test_vpnet_frozen_trunk(tmp_path, toy_data):
+@pytest.mark.parametrize(("head", "angles"), [("linear", "camera"), ("phi_vp", "viewpoint")])
+def test_vpnet_frozen_trunk(tmp_path, toy_data, head, angles):
+    from vpdr.evaluate.run import load_vpnet
+
     store, _ = toy_data
     P = open_store(store).poses()
     out = tmp_path / "vpnet.pt"
-    cfg = dataclasses.replace(BaselineConfig(steps=3, batch_size=4), trunk_lr_scale=0.0)
+    cfg = dataclasses.replace(BaselineConfig(steps=3, batch_size=4), trunk_lr_scale=0.0, vpnet_head=head,
+                              vpnet_angles=angles)
     torch.manual_seed(0)  # as train_vpnet: the same initial weights
-    before = {k: v.clone() for k, v in VPNet(TINY, n_bins=cfg.n_bins).state_dict().items()}
+    before = {k: v.clone() for k, v in VPNet(TINY, n_bins=cfg.n_bins, head=head).state_dict().items()}
     train_vpnet([store], [(P["R"], P["T"])], out, TINY, cfg, seed=0)
     after = load_checkpoint(out)["model"]
     weights = {k: v for k, v in before.items() if "running" not in k and "num_batches" not in k}
     n_changed, n = _changed(weights, after, "trunk.")
     assert n > 10 and n_changed == 0
-    n_head, m = _changed(weights, after, "head.")
-    assert m > 0 and n_head >= m // 2
+    for prefix in ("head.",) + (("hypercolumn.", "blocks.") if head == "phi_vp" else ()):
+        n_head, m = _changed(weights, after, prefix)
+        assert m > 0 and n_head >= m // 2, prefix  # every trained layer moved
+    net = load_vpnet(out)  # the checkpoint says which head to build
+    assert net.head_type == head and set(net.state_dict()) == set(after)
+    if angles == "camera":
+        assert net.frame is None
+    else:  # the toy store's own cameras' level camera
+        from vpdr.geometry import level_camera
+
+        np.testing.assert_allclose(net.frame, level_camera(P["R"]), atol=1e-12)

@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vpdr.baselines.vpnet import VPNet, vpnet_loss
+from vpdr.baselines.vpnet import ANGLES, VPNet, vpnet_loss
 from vpdr.data.pairs import DataConfig, PairBatches
+from vpdr.geometry import level_camera
 from vpdr.io import open_store
 from vpdr.io import sequence as seqio
 from vpdr.log import progress
@@ -49,6 +50,10 @@ class BaselineConfig:
     plateau_patience: int = 3  # windows without improvement before the learning rate drops tenfold
     min_lr: float = 1.0e-5  # lower bound of the learning rate
     n_bins: int = 24  # VPNet: bins per Euler angle (the paper: 24)
+    vpnet_head: str = "linear"  # VPNet: "linear" (res4 pooled -> linear) or "phi_vp" (VpDR-Net's
+    #   hypercolumn and Phi_vp blocks -> linear; vpdr.baselines.vpnet.HEADS)
+    vpnet_angles: str = "camera"  # VPNet's Euler angles: "camera" (of R, z-y-x) or "viewpoint"
+    #   (azimuth, elevation, in-plane about the training cameras' mean up; vpdr.baselines.vpnet)
     w_T: float = 1.0  # VPNet: weight of the translation regression
     dropout: float = 0.3  # BerHu-Net: dropout before the depth convs (MC-dropout confidence)
     colour_jitter: float = 0.1  # brightness/contrast jitter amplitude
@@ -153,13 +158,18 @@ def train_vpnet(stores, poses, out_path, model_cfg: ModelConfig, cfg: BaselineCo
     ``views``, ``clouds``: the training views (as VpDR-Net's, :func:`vpdr.train.stage1.data_config`)
     and the fused clouds they need (see :class:`FrameBatches`); None = whole frames.
     """
+    if cfg.vpnet_angles not in ANGLES:
+        raise ValueError(f"baselines.vpnet_angles: expected one of {ANGLES}, got {cfg.vpnet_angles!r}")
+    frame = level_camera(np.concatenate([R for R, _ in poses])) if cfg.vpnet_angles == "viewpoint" else None
     torch.manual_seed(seed)
-    net = VPNet(model_cfg, n_bins=cfg.n_bins)
+    net = VPNet(model_cfg, n_bins=cfg.n_bins, head=cfg.vpnet_head, frame=frame)
     data = FrameBatches(stores, poses, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps,
                         views=views, clouds=clouds)
     return _train(net, trunk_param_groups(net, (), cfg.trunk_lr_scale), data,
-                  lambda b: vpnet_loss(net(b["image"]), b["R"], b["T"], weight_T=cfg.w_T), cfg, cfg.lr, seed,
-                  out_path, log_csv, {"n_bins": cfg.n_bins, "stage": "vpnet", "input": _views(views)}, "VPNet")
+                  lambda b: vpnet_loss(net(b["image"]), b["R"], b["T"], weight_T=cfg.w_T, frame=frame), cfg,
+                  cfg.lr, seed, out_path, log_csv,
+                  {"n_bins": cfg.n_bins, "vpnet_head": cfg.vpnet_head, "stage": "vpnet", "input": _views(views),
+                   "vpnet_frame": None if frame is None else frame.tolist()}, "VPNet")
 
 
 def train_berhu(stores, out_path, model_cfg: ModelConfig, cfg: BaselineConfig, seed: int = 0,

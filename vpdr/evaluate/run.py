@@ -149,7 +149,8 @@ def load_vpnet(path) -> VPNet:
 
     ck = load_checkpoint(path)
     # the checkpoint holds every weight: no ImageNet trunk weights to read first
-    net = VPNet(ModelConfig.from_dict(ck["model_config"]), n_bins=int(ck.get("n_bins", 24)), load_pretrained=False)
+    net = VPNet(ModelConfig.from_dict(ck["model_config"]), n_bins=int(ck.get("n_bins", 24)), load_pretrained=False,
+                head=ck.get("vpnet_head", "linear"), frame=ck.get("vpnet_frame"))  # older: linear, camera
     net.load_state_dict(ck["model"])
     return net.eval()
 

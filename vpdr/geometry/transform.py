@@ -90,6 +90,26 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)):
     return R, T
 
 
+def level_camera(R) -> np.ndarray:
+    """World-to-camera rotation (3, 3) of an upright camera looking horizontally, where "up" is the
+    mean up direction of the cameras ``R`` (N, 3, 3) (each camera's -y axis in world coordinates;
+    filmed videos are held roughly upright, whatever the frame of their reconstruction).
+
+    Its rows: x horizontal (world x, else world y, made orthogonal to up), y = -up, z = up x x.
+    Raises ValueError when the cameras' up directions cancel out (no common up).
+    """
+    R = np.asarray(R, dtype=np.float64).reshape(-1, 3, 3)
+    up = -R[:, 1, :].mean(0)
+    if np.linalg.norm(up) < 0.1:
+        raise ValueError(f"level_camera: the {len(R)} cameras share no up direction (mean -y axis "
+                         f"{np.round(up, 3).tolist()}); are they upright?")
+    up = up / np.linalg.norm(up)
+    ref = np.eye(3)[0] if abs(up[0]) < 0.9 else np.eye(3)[1]
+    x = ref - (ref @ up) * up
+    x = x / np.linalg.norm(x)
+    return np.stack([x, -up, np.cross(up, x)])
+
+
 def normalize(v, eps: float = 1e-12):
     """``v / ||v||`` along the last axis (safe at 0)."""
     n = xp_norm(v, axis=-1, keepdims=True)

@@ -61,6 +61,20 @@ class VpDownBlock(nn.Module):
         return F.relu(y) if self.relu_out else y
 
 
+def vp_down_blocks(config: ModelConfig) -> nn.Sequential:
+    """Phi_vp's three :class:`VpDownBlock` on the hypercolumn: (B, hc_channels, h, w) ->
+    (B, vp_channels[-1], h / 8, w / 8), no ReLU after the last sum."""
+    c = (config.hc_channels, *config.vp_channels)
+    n = len(config.vp_channels)
+    return nn.Sequential(*[VpDownBlock(c[i], c[i + 1], relu_out=i < n - 1) for i in range(n)])
+
+
+def pool_cells(z: torch.Tensor, pool: int) -> torch.Tensor:
+    """(B, C, h, w) -> (B, C * pool**2): 1 cell = global average pooling (the paper), a grid keeps the
+    layout (``ModelConfig.vp_pool``). The 1-cell mean keeps earlier checkpoints' arithmetic bit for bit."""
+    return z.mean(dim=(-2, -1)) if pool == 1 else F.adaptive_avg_pool2d(z, pool).flatten(1)
+
+
 class ViewpointHead(nn.Module):
     """Phi_vp after the HC: 3 VpDownBlocks -> global average pooling (or a ``vp_pool`` grid) -> linear
     -> pose and sigmas.
@@ -73,8 +87,7 @@ class ViewpointHead(nn.Module):
     def __init__(self, config: ModelConfig):
         super().__init__()
         c = (config.hc_channels, *config.vp_channels)
-        n = len(config.vp_channels)
-        self.blocks = nn.Sequential(*[VpDownBlock(c[i], c[i + 1], relu_out=i < n - 1) for i in range(n)])
+        self.blocks = vp_down_blocks(config)
         self.rotation = config.rotation
         self.rot_dim = 6 if config.rotation == "6d" else 4
         self.eps = config.sigma_eps
@@ -90,10 +103,7 @@ class ViewpointHead(nn.Module):
             b[-2:] = inverse_softplus(config.sigma_init - self.eps)
 
     def forward(self, hc: torch.Tensor) -> dict[str, torch.Tensor]:
-        z = self.blocks(hc)
-        # 1 cell: global average pooling (the paper); a grid keeps the layout (ModelConfig.vp_pool)
-        z = z.mean(dim=(-2, -1)) if self.pool == 1 else F.adaptive_avg_pool2d(z, self.pool).flatten(1)
-        y = self.fc(z)
+        y = self.fc(pool_cells(self.blocks(hc), self.pool))
         rot = y[:, : self.rot_dim]
         if self.rot_dim == 6:
             R = rotation_6d_to_matrix(rot)

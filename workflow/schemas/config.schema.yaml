@@ -1631,6 +1631,16 @@ $defs:
         type: integer
         description: 'VPNet: bins per Euler angle (the paper: 24)'
         default: 24
+      vpnet_head:
+        type: string
+        description: 'VPNet: "linear" (res4 pooled -> linear) or "phi_vp" (VpDR-Net''s hypercolumn and
+          Phi_vp blocks -> linear; vpdr.baselines.vpnet.HEADS)'
+        default: linear
+      vpnet_angles:
+        type: string
+        description: 'VPNet''s Euler angles: "camera" (of R, z-y-x) or "viewpoint" (azimuth, elevation,
+          in-plane about the training cameras'' mean up; vpdr.baselines.vpnet)'
+        default: camera
       w_T:
         type: number
         description: 'VPNet: weight of the translation regression'

@@ -282,3 +282,37 @@ python_chair --setting no_scene_cues_chair_ablation_full_restarts3_seed0 --metho
 "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" "$ROOT/$RUNS/stage1_fit.yaml" \
     --rerun-triggers mtime --directory "$RUNS/no_scene_cues_chair" results/models/chair/vpnet_supervised/model.pt
 python_chair --setting no_scene_cues_chair_stage1_fit_vpnet_grid --methods vpnet_supervised --n-train 30 --metric 1
+# 18. VPNet on the layers VpDR-Net trains (baselines.vpnet_head: phi_vp) and VpDR-Net's full-setting
+#     views (jitters on, vpnet_jitters.yaml of step 13), first with the camera Euler angles, then with
+#     the viewpoint ones (baselines.vpnet_angles: viewpoint; now both the defaults), then VPNet + aligned
+#     and a second seed of the supervised one; cars (step 9's data) and chairs (step 17's)
+for angles in camera viewpoint; do
+    printf 'baselines: {vpnet_head: phi_vp, vpnet_angles: %s}\n' "$angles" > "$RUNS/vpnet_phi_vp_$angles.yaml"
+    "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/stage1_fit.yaml" "$ROOT/$RUNS/vpnet_jitters.yaml" \
+        "$ROOT/$RUNS/vpnet_phi_vp_$angles.yaml" --forcerun train_vpnet --rerun-triggers mtime \
+        --directory "$RUNS/no_scene_cues" results/models/car/vpnet_supervised/model.pt
+    python_bench --workdir "$RUNS/no_scene_cues" --setting "no_scene_cues_vpnet_phi_vp_$angles" --methods vpnet_supervised
+    "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" "$ROOT/$RUNS/stage1_fit.yaml" \
+        "$ROOT/$RUNS/vpnet_jitters.yaml" "$ROOT/$RUNS/vpnet_phi_vp_$angles.yaml" --forcerun train_vpnet \
+        --rerun-triggers mtime --directory "$RUNS/no_scene_cues_chair" results/models/chair/vpnet_supervised/model.pt
+    python_chair --setting "no_scene_cues_chair_vpnet_phi_vp_$angles" --methods vpnet_supervised --n-train 30 --metric 1
+done
+VP=("$ROOT/$RUNS/stage1_fit.yaml" "$ROOT/$RUNS/vpnet_jitters.yaml" "$ROOT/$RUNS/vpnet_phi_vp_viewpoint.yaml")
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "${VP[@]}" --forcerun train_vpnet --rerun-triggers mtime \
+    --directory "$RUNS/no_scene_cues" results/models/car/vpnet_aligned/model.pt
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_vpnet_phi_vp_viewpoint --methods vpnet_aligned
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" "${VP[@]}" --forcerun train_vpnet \
+    --rerun-triggers mtime --directory "$RUNS/no_scene_cues_chair" results/models/chair/vpnet_aligned/model.pt
+python_chair --setting no_scene_cues_chair_vpnet_phi_vp_viewpoint --methods vpnet_aligned --n-train 30 --metric 1
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "${VP[@]}" --config seed=1 --allowed-rules train_vpnet \
+    --forcerun train_vpnet --rerun-triggers mtime --directory "$RUNS/no_scene_cues" results/models/car/vpnet_supervised/model.pt
+python_bench --workdir "$RUNS/no_scene_cues" --setting no_scene_cues_vpnet_phi_vp_viewpoint_seed1 --methods vpnet_supervised
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" "${VP[@]}" --config seed=1 \
+    --allowed-rules train_vpnet --forcerun train_vpnet --rerun-triggers mtime --directory "$RUNS/no_scene_cues_chair" \
+    results/models/chair/vpnet_supervised/model.pt
+python_chair --setting no_scene_cues_chair_vpnet_phi_vp_viewpoint_seed1 --methods vpnet_supervised --n-train 30 --metric 1
+#     how far the alignment VPNet + aligned trains on is from one frame, per training video
+.venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/no_scene_cues" --categories car \
+    --out "${OUT%generalization.csv}alignment_car.csv"
+.venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/no_scene_cues_chair" --categories chair \
+    --out "${OUT%generalization.csv}alignment_chair.csv"

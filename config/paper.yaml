@@ -47,6 +47,7 @@ train:
 baselines:
   steps: 40000
   batch_size: 64
+  vpnet_head: linear   # the paper's VPNet: ResNet-50 fine-tuned whole, its classifier replaced
 
 evaluate:
   frames_per_sequence: 50

@@ -50,10 +50,12 @@ class BaselineConfig:
     plateau_patience: int = 3  # windows without improvement before the learning rate drops tenfold
     min_lr: float = 1.0e-5  # lower bound of the learning rate
     n_bins: int = 24  # VPNet: bins per Euler angle (the paper: 24)
-    vpnet_head: str = "linear"  # VPNet: "linear" (res4 pooled -> linear) or "phi_vp" (VpDR-Net's
-    #   hypercolumn and Phi_vp blocks -> linear; vpdr.baselines.vpnet.HEADS)
-    vpnet_angles: str = "camera"  # VPNet's Euler angles: "camera" (of R, z-y-x) or "viewpoint"
-    #   (azimuth, elevation, in-plane about the training cameras' mean up; vpdr.baselines.vpnet)
+    vpnet_head: str = "phi_vp"  # VPNet: "phi_vp" (VpDR-Net's hypercolumn and Phi_vp blocks -> linear:
+    #   the layers VpDR-Net trains on a frozen trunk) or "linear" (res4 pooled -> linear, the paper's
+    #   fine-tuned ResNet-50 with its classifier replaced; vpdr.baselines.vpnet.HEADS)
+    vpnet_angles: str = "viewpoint"  # VPNet's Euler angles: "viewpoint" (Tulsiani & Malik's azimuth,
+    #   elevation, in-plane about the training cameras' mean up) or "camera" (of R, z-y-x; earlier
+    #   checkpoints); vpdr.baselines.vpnet
     w_T: float = 1.0  # VPNet: weight of the translation regression
     dropout: float = 0.3  # BerHu-Net: dropout before the depth convs (MC-dropout confidence)
     colour_jitter: float = 0.1  # brightness/contrast jitter amplitude
@@ -160,7 +162,13 @@ def train_vpnet(stores, poses, out_path, model_cfg: ModelConfig, cfg: BaselineCo
     """
     if cfg.vpnet_angles not in ANGLES:
         raise ValueError(f"baselines.vpnet_angles: expected one of {ANGLES}, got {cfg.vpnet_angles!r}")
-    frame = level_camera(np.concatenate([R for R, _ in poses])) if cfg.vpnet_angles == "viewpoint" else None
+    frame = None
+    if cfg.vpnet_angles == "viewpoint":
+        try:
+            frame = level_camera(np.concatenate([R for R, _ in poses]))
+        except ValueError as e:
+            raise ValueError(f"{e}; VPNet's viewpoint angles need upright videos: set baselines.vpnet_angles: "
+                             f"camera for captures without a common up") from None
     torch.manual_seed(seed)
     net = VPNet(model_cfg, n_bins=cfg.n_bins, head=cfg.vpnet_head, frame=frame)
     data = FrameBatches(stores, poses, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps,

@@ -1633,14 +1633,15 @@ $defs:
         default: 24
       vpnet_head:
         type: string
-        description: 'VPNet: "linear" (res4 pooled -> linear) or "phi_vp" (VpDR-Net''s hypercolumn and
-          Phi_vp blocks -> linear; vpdr.baselines.vpnet.HEADS)'
-        default: linear
+        description: 'VPNet: "phi_vp" (VpDR-Net''s hypercolumn and Phi_vp blocks -> linear: the layers
+          VpDR-Net trains on a frozen trunk) or "linear" (res4 pooled -> linear, the paper''s fine-tuned
+          ResNet-50 with its classifier replaced; vpdr.baselines.vpnet.HEADS)'
+        default: phi_vp
       vpnet_angles:
         type: string
-        description: 'VPNet''s Euler angles: "camera" (of R, z-y-x) or "viewpoint" (azimuth, elevation,
-          in-plane about the training cameras'' mean up; vpdr.baselines.vpnet)'
-        default: camera
+        description: 'VPNet''s Euler angles: "viewpoint" (Tulsiani & Malik''s azimuth, elevation, in-plane
+          about the training cameras'' mean up) or "camera" (of R, z-y-x; earlier checkpoints); vpdr.baselines.vpnet'
+        default: viewpoint
       w_T:
         type: number
         description: 'VPNet: weight of the translation regression'

@@ -260,7 +260,7 @@ for s in 0 1 2; do
         --checkpoint "$RUNS/no_scene_cues/levers/full_restarts3_seed$s/stage1.pt"
 done
 # 17. chairs (RGBD walk-arounds, metric poses) on the no-scene-cues data: 30 training and 4 held-out
-#     sequences, oracle stores; VpDR-Net's full setting with restarts (as step 16, seed 0) and VPNet
+#     sequences, oracle stores; VpDR-Net's full setting with restarts (as step 16, seeds 0 and 1) and VPNet
 #     supervised with the grid head and frozen trunk (stage1_fit.yaml)
 cat > "$RUNS/chairs.yaml" <<'YAML'
 categories:
@@ -271,14 +271,16 @@ for i in 30 31 32 33; do CHAIR_DATA+=("resources/synth/chair/sequences/seq0$i");
 CHAIR=("${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" --directory "$RUNS/no_scene_cues_chair")
 "${CHAIR[@]}" results/models/chair/vpdr/stage1.pt --until oracle_cloud
 "${CHAIR[@]}" "${CHAIR_DATA[@]}"
-.venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" --category chair --steps 2000 \
-    --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" "$RUNS/chairs.yaml" \
-    --out "${OUT%generalization.csv}stage1_levers.csv" --append \
-    --set "${FULL[@]}" train.restarts=3 train.restart_steps=1000 --setting chair_full_restarts3_seed0
 python_chair() { .venv/bin/python benchmarks/bench_generalization.py --categories chair --out "$OUT" --append \
                      --workdir "$RUNS/no_scene_cues_chair" "$@"; }
-python_chair --setting no_scene_cues_chair_ablation_full_restarts3_seed0 --methods vpdr \
-    --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_full_restarts3_seed0/stage1.pt"
+for s in 0 1; do   # seed 1 was run later, on the data rendered again from the same configs
+    .venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" --category chair \
+        --steps 2000 --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" "$RUNS/chairs.yaml" \
+        --out "${OUT%generalization.csv}stage1_levers.csv" --append \
+        --set "${FULL[@]}" train.restarts=3 train.restart_steps=1000 --seed $s --setting "chair_full_restarts3_seed$s"
+    python_chair --setting "no_scene_cues_chair_ablation_full_restarts3_seed$s" --methods vpdr \
+        --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_full_restarts3_seed$s/stage1.pt"
+done
 "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" "$ROOT/$RUNS/stage1_fit.yaml" \
     --rerun-triggers mtime --directory "$RUNS/no_scene_cues_chair" results/models/chair/vpnet_supervised/model.pt
 python_chair --setting no_scene_cues_chair_stage1_fit_vpnet_grid --methods vpnet_supervised --n-train 30 --metric 1
@@ -316,3 +318,9 @@ python_chair --setting no_scene_cues_chair_vpnet_phi_vp_viewpoint_seed1 --method
     --out "${OUT%generalization.csv}alignment_car.csv"
 .venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/no_scene_cues_chair" --categories chair \
     --out "${OUT%generalization.csv}alignment_chair.csv"
+# 19. how much viewpoint the object's box alone carries (the floor of the "object box removed"
+#     control: each single image answered with the pose of the validation image whose box is nearest)
+.venv/bin/python benchmarks/bench_box_cue.py --workdir "$RUNS/no_scene_cues" --categories car \
+    --out "${OUT%generalization.csv}box_cue_car.csv"
+.venv/bin/python benchmarks/bench_box_cue.py --workdir "$RUNS/no_scene_cues_chair" --categories chair \
+    --out "${OUT%generalization.csv}box_cue_chair.csv"

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
+from scipy.spatial.transform import Rotation
 
-from vpdr.evaluate.diagnose import VARIANTS, background_dependence, edited_images
+from vpdr.evaluate.diagnose import VARIANTS, background_dependence, box_only_poses, edited_images
 from vpdr.evaluate.predictions import vpdr_outputs
-from vpdr.evaluate.run import EvalConfig, pose_metrics
+from vpdr.evaluate.run import EvalConfig, absolute_errors, pose_metrics
 from vpdr.evaluate.testsets import TestSet as EvalTestSet
-from vpdr.geometry import intrinsics_matrix, random_rotation
+from vpdr.geometry import geodesic_angle, intrinsics_matrix, random_rotation
 from vpdr.models import ModelConfig, VpDRNet
 
 H, W = 60, 80
@@ -114,3 +117,37 @@ def test_training_intrinsics_resample_the_same_rays():
     assert len(np.unique(out[:, 0, 0], axis=0)) == 1  # uncovered border: one fill colour
     with pytest.raises(ValueError, match="K_train"):
         edited_images(ts, "training intrinsics")
+
+
+def _boxed_views(azimuth_deg: np.ndarray, name: str) -> EvalTestSet:
+    """Views turning about the vertical whose mask box widens with the azimuth (0-180 deg) and
+    nothing else: the box alone tells the pose."""
+    n = len(azimuth_deg)
+    masks = np.zeros((n, H, W), bool)
+    for i, a in enumerate(azimuth_deg):
+        w = int(round(10 + 60 * a / 180))
+        masks[i, 20:40, (W - w) // 2:(W - w) // 2 + w] = True
+    R = Rotation.from_euler("y", np.asarray(azimuth_deg)[:, None], degrees=True).as_matrix()
+    T = np.tile([0.0, 0.0, 4.0], (n, 1))
+    fit = np.arange(n) % 2 == 0
+    return EvalTestSet(name=name, images=np.zeros((n, H, W, 3), np.uint8),
+                       K=np.repeat(intrinsics_matrix(70.0, 70.0, 39.5, 29.5)[None], n, 0), R=R, T=T, fit=fit,
+                       test=~fit, instance=np.zeros(n, int), masks=masks, group=np.zeros(n, int))
+
+
+def test_box_only_answer_reads_the_pose_from_the_box_and_nothing_else():
+    ref = _boxed_views(np.linspace(0, 180, 61), "reference")  # 3 deg apart, 1 px of width per deg
+    az = np.random.default_rng(0).uniform(0, 180, 20)
+    ts = _boxed_views(az, "single-image")
+    R, T = box_only_poses(ts, ref)
+    # the nearest box is the nearest azimuth, to half a reference step plus a pixel's rounding
+    assert np.rad2deg(geodesic_angle(R, ts.R)).max() < 1.5 + 3.0
+    np.testing.assert_allclose(T, ts.T)
+    e_R = absolute_errors(ts, R, T, metric=True)[0]
+    assert np.median(e_R) < 3.0
+    # the same box in every image: one answer for all, whatever the images' true poses
+    same = dataclasses.replace(ts, masks=np.repeat(ts.masks[:1], len(ts), 0))
+    R1, _ = box_only_poses(same, ref)
+    np.testing.assert_array_equal(R1, np.repeat(R1[:1], len(ts), 0))
+    with pytest.raises(ValueError, match="need object masks"):
+        box_only_poses(dataclasses.replace(ts, masks=None), ref)

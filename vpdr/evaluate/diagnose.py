@@ -23,6 +23,7 @@ import dataclasses
 
 import cv2
 import numpy as np
+import scipy.spatial
 
 from vpdr.evaluate.predictions import vpdr_outputs
 from vpdr.evaluate.run import EvalConfig, pose_metrics
@@ -40,6 +41,47 @@ def _fill(images: np.ndarray, where: np.ndarray, value: np.ndarray) -> np.ndarra
     out = images.copy()
     out[where] = value[where] if value.ndim == 4 else value
     return out
+
+
+def pixel_boxes(masks: np.ndarray) -> np.ndarray:
+    """(N, H, W) bool masks -> (N, 4) int64 bounding boxes ``(u0, v0, u1, v1)`` in pixels, ends
+    exclusive (``mask[v0:v1, u0:u1]`` holds every mask pixel); an empty mask gives (0, 0, 0, 0)."""
+    out = np.zeros((len(masks), 4), np.int64)
+    for i, mk in enumerate(masks):
+        vs, us = np.nonzero(mk)
+        if len(us):
+            out[i] = us.min(), vs.min(), us.max() + 1, vs.max() + 1
+    return out
+
+
+def box_only_poses(ts: TestSet, reference: TestSet) -> tuple[np.ndarray, np.ndarray]:
+    """The answer of a predictor that sees only what "object box removed" leaves of the object: its box.
+
+    Each image of ``ts`` gets the true pose of the ``reference`` image whose mask box (corners as
+    fractions of the image width and height) is nearest (Euclidean; SciPy's KD-tree). With reference
+    images of training-split instances (the single-image protocol's validation set), its error
+    against the truth says how much viewpoint the box's shape and place alone carry, i.e. how far
+    below chance an "object box removed" answer can go without any cue outside the object.
+
+    Args:
+        ts, reference: test sets with ``masks`` (N, H, W) / (M, H, W); their images may differ in size.
+
+    Returns:
+        R (N, 3, 3), T (N, 3): world-to-camera poses (the reference's frame and units).
+    """
+    if ts.masks is None or reference.masks is None:
+        raise ValueError(f"box_only_poses: {ts.name} and {reference.name} need object masks")
+
+    def corners(t):
+        H, W = t.masks.shape[1:3]
+        return pixel_boxes(t.masks) / np.array([W, H, W, H], np.float64)
+
+    ref = corners(reference)
+    keep = np.nonzero(reference.masks.reshape(len(ref), -1).any(1))[0]
+    if not len(keep):
+        raise ValueError(f"box_only_poses: no reference image of {reference.name} shows the object")
+    _, j = scipy.spatial.cKDTree(ref[keep]).query(corners(ts))
+    return reference.R[keep[j]], reference.T[keep[j]]
 
 
 def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1,
@@ -75,10 +117,8 @@ def edited_images(ts: TestSet, variant: str, crop_margin: float = 1.1,
         return _fill(imgs, m, mean), ts.K
     if variant == "object box removed":
         box = np.zeros_like(m)
-        for i, mk in enumerate(m):
-            vs, us = np.nonzero(mk)
-            if len(us):
-                box[i, vs.min():vs.max() + 1, us.min():us.max() + 1] = True
+        for i, (u0, v0, u1, v1) in enumerate(pixel_boxes(m)):
+            box[i, v0:v1, u0:u1] = True  # an empty mask gives an empty slice
         return _fill(imgs, box, mean), ts.K
     if variant == "other background":
         j = (np.arange(len(imgs)) + len(imgs) // 2) % len(imgs)

@@ -10,6 +10,8 @@ from vpdr.geometry import (
     random_rotation,
     relative_pose,
     transform_points,
+    viewpoint_angles,
+    viewpoint_rotation,
 )
 
 
@@ -70,3 +72,21 @@ def test_level_camera_finds_the_up_of_a_walk_around_in_any_gauge(rng):
     assert np.rad2deg(np.arccos(np.clip(-F[1] @ up, -1, 1))) < 2.0  # tilts of +-0.3 average out
     with np.testing.assert_raises(ValueError):
         level_camera(np.concatenate([R, R @ np.diag([1.0, -1.0, -1.0])]))  # half upside down: no up
+
+
+def test_viewpoint_angles_round_trip_and_a_turn_about_up_is_an_azimuth_change(rng):
+    """Cameras at random heights round a z-up object: the level camera's angles give R back, the
+    elevation follows the height, and turning the camera 180 deg about up moves the azimuth alone."""
+    az = rng.uniform(0, 2 * np.pi, 30)
+    eye = np.stack([3 * np.cos(az), 3 * np.sin(az), rng.uniform(0.2, 2.0, 30)], 1)
+    R, _ = look_at(eye, np.zeros(3))
+    ring = np.stack([np.cos(az), np.sin(az), 0 * az], 1)
+    F = level_camera(look_at(ring, np.zeros(3))[0])  # horizontal cameras: up is exactly z
+    ang = viewpoint_angles(R, F)
+    np.testing.assert_allclose(viewpoint_rotation(ang, F), R, atol=1e-9)
+    elev = np.abs(np.rad2deg(ang[:, 1]))
+    np.testing.assert_allclose(elev, np.rad2deg(np.arctan2(eye[:, 2], 3.0)), atol=1e-6)  # look_at: no roll
+    turned, _ = look_at(eye * [-1, -1, 1], np.zeros(3))  # the other side, same height
+    d = viewpoint_angles(turned, F) - ang
+    np.testing.assert_allclose(d[:, :2], 0, atol=1e-9)
+    np.testing.assert_allclose(np.abs(np.angle(np.exp(1j * d[:, 2]))), np.pi, atol=1e-9)

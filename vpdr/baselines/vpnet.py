@@ -29,12 +29,13 @@ import torch.nn as nn
 import torch.nn.functional as F
 from scipy.spatial.transform import Rotation
 
+from vpdr.geometry import VIEWPOINT_EULER, viewpoint_angles, viewpoint_rotation
 from vpdr.models.backbone import Hypercolumn, build_trunk, normalize_intensity
 from vpdr.models.config import ModelConfig
 from vpdr.models.heads import pool_cells, vp_down_blocks
 
 ANGLES = ("camera", "viewpoint")
-EULER = {"camera": "ZYX", "viewpoint": "ZXY"}
+EULER = {"camera": "ZYX", "viewpoint": VIEWPOINT_EULER}
 RANGES = ((-math.pi, math.pi), (-math.pi / 2, math.pi / 2), (-math.pi, math.pi))
 
 
@@ -44,8 +45,7 @@ def matrix_to_bins(R: np.ndarray, n_bins: int = 24, frame: np.ndarray | None = N
     ``frame``: None = the "camera" convention; else the (3, 3) ``F`` of the "viewpoint" one.
     """
     R = np.asarray(R, np.float64).reshape(-1, 3, 3)
-    conv = "camera" if frame is None else "viewpoint"
-    ang = Rotation.from_matrix(R if frame is None else R @ np.asarray(frame).T).as_euler(EULER[conv])
+    ang = Rotation.from_matrix(R).as_euler(EULER["camera"]) if frame is None else viewpoint_angles(R, frame)
     out = np.empty(ang.shape, np.int64)
     for k, (lo, hi) in enumerate(RANGES):
         if frame is not None and k != 1:  # periodic angle, bins centred on 0 (as Pascal3D's azimuth bins)
@@ -66,7 +66,7 @@ def bins_to_matrix(bins: np.ndarray, n_bins: int = 24, frame: np.ndarray | None 
             ang[:, k] = bins[:, k] * 2 * math.pi / n_bins
     if frame is None:
         return Rotation.from_euler(EULER["camera"], ang).as_matrix()
-    return Rotation.from_euler(EULER["viewpoint"], ang).as_matrix() @ np.asarray(frame)
+    return viewpoint_rotation(ang, frame)
 
 
 HEADS = ("linear", "phi_vp")

@@ -45,6 +45,7 @@ from vpdr.geometry.rotation import (
     so3_log,
 )
 from vpdr.geometry.transform import (
+    VIEWPOINT_EULER,
     camera_centre,
     compose_poses,
     invert_pose,
@@ -52,9 +53,12 @@ from vpdr.geometry.transform import (
     look_at,
     relative_pose,
     transform_points,
+    viewpoint_angles,
+    viewpoint_rotation,
 )
 
 __all__ = [
+    "VIEWPOINT_EULER",
     "c2w_to_w2c",
     "colmap_qvec_to_rotation",
     "middlebury_par_to_w2c",
@@ -84,5 +88,7 @@ __all__ = [
     "so3_exp",
     "so3_log",
     "transform_points",
+    "viewpoint_angles",
+    "viewpoint_rotation",
     "umeyama",
 ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from vpdr.geometry._backend import check_shape, is_torch, xp_norm, xp_stack
 
@@ -108,6 +109,30 @@ def level_camera(R) -> np.ndarray:
     x = ref - (ref @ up) * up
     x = x / np.linalg.norm(x)
     return np.stack([x, -up, np.cross(up, x)])
+
+
+VIEWPOINT_EULER = "ZXY"  # SciPy's intrinsic order of R F^T: in-plane, elevation, azimuth
+
+
+def viewpoint_angles(R, frame) -> np.ndarray:
+    """Tulsiani & Malik's viewpoint of world-to-camera rotations about a level camera ``frame``:
+    ``R = Rz(in-plane) Rx(elevation) Ry(azimuth) frame``.
+
+    Args:
+        R: (N, 3, 3) rotations; frame: (3, 3), e.g. :func:`level_camera` of the same cameras.
+
+    Returns:
+        (N, 3) radians in SciPy's ``"ZXY"`` order: in-plane and azimuth in [-pi, pi), elevation in
+        [-pi/2, pi/2]. Turning the camera round the up direction changes the azimuth alone.
+    """
+    R = np.asarray(R, np.float64).reshape(-1, 3, 3)
+    return Rotation.from_matrix(R @ np.asarray(frame, np.float64).T).as_euler(VIEWPOINT_EULER)
+
+
+def viewpoint_rotation(angles, frame) -> np.ndarray:
+    """Inverse of :func:`viewpoint_angles`: (N, 3) radians -> (N, 3, 3) world-to-camera rotations."""
+    ang = np.asarray(angles, np.float64).reshape(-1, 3)
+    return Rotation.from_euler(VIEWPOINT_EULER, ang).as_matrix() @ np.asarray(frame, np.float64)
 
 
 def normalize(v, eps: float = 1e-12):

@@ -319,8 +319,10 @@ python_chair --setting no_scene_cues_chair_vpnet_phi_vp_viewpoint_seed1 --method
 .venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/no_scene_cues_chair" --categories chair \
     --out "${OUT%generalization.csv}alignment_chair.csv"
 # 19. how much viewpoint the object's box alone carries (the floor of the "object box removed"
-#     control: each single image answered with the pose of the validation image whose box is nearest)
+#     control: image-blind answers, the pose of the validation image whose box is nearest, and chair
+#     seed 1's box-removed answer split into its angles); recorded/box_cue.csv = the two CSVs' rows
 .venv/bin/python benchmarks/bench_box_cue.py --workdir "$RUNS/no_scene_cues" --categories car \
     --out "${OUT%generalization.csv}box_cue_car.csv"
 .venv/bin/python benchmarks/bench_box_cue.py --workdir "$RUNS/no_scene_cues_chair" --categories chair \
-    --out "${OUT%generalization.csv}box_cue_chair.csv"
+    --checkpoint "vpdr=$RUNS/no_scene_cues_chair/levers/chair_full_restarts3_seed1/stage1.pt" \
+    --setting no_scene_cues_chair_ablation_full_restarts3_seed1 --out "${OUT%generalization.csv}box_cue_chair.csv"

@@ -14,6 +14,10 @@ generator's sequences the checkpoint did not train on; cut to the object the way
 training views were):
 
 - ``single_image_e_R``, ``heldout_e_R``: median absolute rotation error (deg);
+- ``single_image_e_C``: median camera-centre error of the single images after the same T_G (GT
+  units: the generator's metres), and ``single_image_e_C_rel`` the same over the scored images'
+  median true camera distance from the object (the paper's second pose metric; comparable across
+  categories);
 - ``cross_sequence_e_R_rel``: median relative rotation error over pairs of held-out frames from
   *different* sequences (no T_G involved: does the network put two scenes in one frame?);
 - ``object_removed_e_R``: single images with the object's box filled by a flat colour (the
@@ -56,7 +60,7 @@ from vpdr.evaluate.diagnose import edited_images
 from vpdr.evaluate.predictions import vpdr_outputs, vpnet_outputs
 from vpdr.evaluate.run import absolute_errors, checkpoint_views, load_vpdr, load_vpnet
 from vpdr.evaluate.testsets import as_training_views, load_heldout_sequences, load_single_image
-from vpdr.metrics.pose import relative_pose_errors
+from vpdr.metrics.pose import median_camera_distance, relative_pose_errors
 from vpdr.synth import SynthConfig, generate_testset
 from vpdr.train import load_checkpoint
 
@@ -66,7 +70,8 @@ COLUMNS = ["category", "method", "setting", "single_image_e_R", "heldout_e_R", "
            "object_removed_e_R", "flip_rate", "training_stores", "n_train_sequences", "n_single_images",
            "n_heldout_frames", "validation_single_image_e_R", "validation_flip_rate",
            "single_image_e_R_ci90", "validation_single_image_e_R_ci90", "n_validation_images",
-           "heldout_e_R_loso", "heldout_object_removed_e_R", "object_removed_blind_p"]
+           "heldout_e_R_loso", "heldout_object_removed_e_R", "object_removed_blind_p", "single_image_e_C",
+           "single_image_e_C_rel"]
 BLIND_DRAWS = 1000
 
 
@@ -180,7 +185,7 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         c = model.config
         ts_held = as_training_views(held, views, c.height, c.width)
         R, T = predict(method, model, single.images, single.K)
-        e_single = absolute_errors(single, R, T, metric)[0]
+        e_single, e_C_single, _ = absolute_errors(single, R, T, metric)
         Rh, Th = predict(method, model, ts_held.images, ts_held.K)
         e_held = absolute_errors(ts_held, Rh, Th, metric)[0]
         t = ts_held.test
@@ -208,6 +213,9 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
             "heldout_e_R_loso": float(np.median(e_loso)),
             "heldout_object_removed_e_R": float(np.median(e_held_removed)),
             "object_removed_blind_p": float(np.mean(blind <= np.median(e_removed))),
+            "single_image_e_C": float(np.median(e_C_single)),
+            "single_image_e_C_rel": float(np.median(e_C_single) / median_camera_distance(single.R[single.test],
+                                                                                     single.T[single.test])),
         })
         print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
               flush=True)

@@ -9,6 +9,7 @@ from vpdr.metrics import (
     fit_global_similarity,
     relative_pose_errors,
 )
+from vpdr.metrics.pose import median_camera_distance
 
 
 def random_cameras(rng, n):
@@ -57,3 +58,14 @@ def test_average_precision_perfect_and_reversed():
     # reversed ranking: positives at ranks 4 and 5 -> AP = (1/4 + 2/5) / 2
     assert average_precision([0.1, 0.2, 0.3, 0.8, 0.9], acc) == pytest.approx((0.25 + 0.4) / 2)
     assert average_precision([0.5, 0.4], [False, False]) == 0.0
+
+
+def test_median_camera_distance_is_the_distance_of_the_camera_centres_from_the_origin(rng):
+    """Cameras at distances 1..5 from the origin, in any orientation: T = -R C, so |T| is the
+    distance whatever R; the median is 3, in the poses' own units."""
+    R = random_rotation(rng, 5)
+    C = rng.normal(size=(5, 3))
+    C *= (np.arange(1.0, 6.0) / np.linalg.norm(C, axis=1))[:, None]
+    T = -np.einsum("nij,nj->ni", R, C)
+    assert median_camera_distance(R, T) == pytest.approx(3.0, rel=1e-12)
+    assert median_camera_distance(R, 2.0 * T) == pytest.approx(6.0, rel=1e-12)

@@ -22,7 +22,7 @@ from vpdr.evaluate.testsets import (
     load_heldout_sequences,
     load_single_image,
 )
-from vpdr.geometry import camera_centre, transform_points
+from vpdr.geometry import transform_points
 from vpdr.geometry.benchmark_cameras import pascal3d_azimuth
 from vpdr.io import open_store
 from vpdr.metrics import (
@@ -35,7 +35,7 @@ from vpdr.metrics import (
     viou,
     zeta_scale,
 )
-from vpdr.metrics.pose import AVP_BINS, adjust_poses, average_viewpoint_precision
+from vpdr.metrics.pose import AVP_BINS, adjust_poses, average_viewpoint_precision, median_camera_distance
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.parallel import map_pieces
 
@@ -91,7 +91,7 @@ def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfi
     az_gt, az_pred = pascal3d_azimuth(ts.R[t]), pascal3d_azimuth(adjust_poses(R[t], T[t], tg)[0])
     pairs = _relative_pairs(ts.group[t])
     e_Rr, e_Tr = relative_pose_errors(ts.R[t], ts.T[t], R[t], T[t], pairs=pairs)
-    dist = np.median(np.linalg.norm(camera_centre(ts.R[t], ts.T[t]), axis=1))
+    dist = median_camera_distance(ts.R[t], ts.T[t])
     return {
         "e_R": float(np.median(e_R)), "e_C": float(np.median(e_C)),
         "e_R_rel": float(np.median(e_Rr)), "e_T_rel": float(np.median(e_Tr)),

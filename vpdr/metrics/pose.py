@@ -51,6 +51,13 @@ def absolute_pose_errors(R_gt, T_gt, R_pred, T_pred, tg: GlobalSimilarity):
     return e_R, e_C
 
 
+def median_camera_distance(R, T) -> float:
+    """Median distance of the cameras (R: (N, 3, 3), T: (N, 3)) from the world origin (the object's
+    centre in the GT frame), in the poses' units: the scale e_C is read against (AP_eC, e_C_rel)."""
+    return float(np.median(np.linalg.norm(camera_centre(np.asarray(R, np.float64), np.asarray(T, np.float64)),
+                                          axis=1)))
+
+
 def _unit(v):
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 

@@ -326,3 +326,27 @@ python_chair --setting no_scene_cues_chair_vpnet_phi_vp_viewpoint_seed1 --method
 .venv/bin/python benchmarks/bench_box_cue.py --workdir "$RUNS/no_scene_cues_chair" --categories chair \
     --checkpoint "vpdr=$RUNS/no_scene_cues_chair/levers/chair_full_restarts3_seed1/stage1.pt" \
     --setting no_scene_cues_chair_ablation_full_restarts3_seed1 --out "${OUT%generalization.csv}box_cue_chair.csv"
+# 20. e_C (single_image_e_C, _rel) of VpDR-Net against VPNet + aligned on chairs, and chairs trained on
+#     their own reconstructions: step 17's data rendered again; VPNet + aligned as in step 18; VpDR-Net's
+#     full setting seed 1 as a plain 2000-step run (step 17's restart run of seed 1 chose its own seed, so
+#     this is that run without the two other restarts), on the oracle stores and then through the DAG on
+#     the RGBD reconstructions of the same videos (training_stores: recon; recon_full.yaml = FULL)
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" "${VP[@]}" --forcerun train_vpnet \
+    --rerun-triggers mtime --directory "$RUNS/no_scene_cues_chair" results/models/chair/vpnet_aligned/model.pt
+.venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" --category chair \
+    --steps 2000 --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" "$RUNS/chairs.yaml" \
+    --out "${OUT%generalization.csv}stage1_levers.csv" --append --set "${FULL[@]}" --seed 1 --setting chair_full_seed1
+python_chair --setting no_scene_cues_chair_rerun_e_C --methods vpdr vpnet_aligned \
+    --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_full_seed1/stage1.pt"
+cat > "$RUNS/recon_full.yaml" <<'YAML'
+training_stores: recon
+train: {optimizer: adam, lr: 0.001, trunk_lr_scale: 0.0, freeze_trunk_bn: true, checkpoint_every: 100000, background_other: 0.0, background_texture: 0.0, background_flat: 0.0}
+model: {vp_pool: 3}
+augment: {depth_source: sensor}
+YAML
+mkdir -p "$RUNS/chair_recon"
+cp -r "$RUNS/no_scene_cues_chair/resources" "$RUNS/chair_recon/"
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" "$ROOT/$RUNS/recon_full.yaml" --config seed=1 \
+    --rerun-triggers mtime --directory "$RUNS/chair_recon" results/models/chair/vpdr/stage1.pt
+.venv/bin/python benchmarks/bench_generalization.py --categories chair --out "$OUT" --append \
+    --workdir "$RUNS/chair_recon" --setting no_scene_cues_chair_recon_full_seed1 --methods vpdr

@@ -60,11 +60,11 @@ def test_vpnet_shapes_and_loss_decreases():
     first = None
     for _ in range(30):
         loss = sum(vpnet_loss(net(x), R, T).values())
-        first = first if first is not None else float(loss)
+        first = first if first is not None else float(loss.detach())
         opt.zero_grad()
         loss.backward()
         opt.step()
-    assert float(loss) < 0.5 * first
+    assert float(loss.detach()) < 0.5 * first
 
 
 def test_vpnet_grid_pooling_sees_where_things_are():

@@ -928,8 +928,10 @@ $defs:
         type: boolean
         description: 'Run Open3D single-threaded while tracking (``open3d.utility.set_max_threads(1)``):
           its multi-threaded reductions change the poses by ~1e-4 from run to run (measured: max |dR|
-          7e-5 on a 12-frame chair, with or without OpenMP limits), single-threaded they are bitwise equal,
-          at 1.4x the time (0.11 vs 0.08 s for those 12 frames at 2 threads).'
+          7e-5 on a 12-frame chair, with or without OpenMP limits), at 1.4x the time (0.11 vs 0.08 s for
+          those 12 frames at 2 threads). Single-threaded is not bit for bit either: the odometry''s last
+          bits also follow where Open3D''s buffers sit in memory, so fresh processes differ by up to 1e-4
+          as well (README, repeatability).'
         default: true
   fuse:
     type: object

@@ -106,6 +106,14 @@ class RGBDConfig:
     ICP's projective association needs the surfaces within ``icp_distance``); else from the
     constant-velocity prediction."""
     # --- hybrid odometry ---
+    first_step_retry: bool = True
+    """Hybrid: the first step has no motion to predict it from, so it starts at the identity and can
+    converge to a wrong pose. With this on, frame 1 is also registered starting from the motion of
+    the step 1 -> 2 and the registration with the lower inlier RMSE starts the track (2 extra
+    registrations per sequence). Measured (benchmarks/bench_rgbd_start.py, 30 chair walk-arounds of
+    the learning bench, 7-13 deg steps): off, 3 first steps 4.0-4.9 deg and 7-10 cm off with every
+    later step within 0.1 deg (inlier RMSE 0.007-0.010 against 0.0014-0.0016 from the right start), and the
+    gate excluded those 3 sequences for the break; on, every first step within 0.08 deg."""
     odometry_iterations: tuple[int, ...] = (20, 10, 5)
     """Hybrid odometry iterations per pyramid level (finest first, Open3D's order)."""
     depth_outlier_trunc: float = 0.07
@@ -592,9 +600,35 @@ def _track_frame_to_model(colors, depths, K, cfg, dev, name, book):
     return book.result(timings={"tracking": time.perf_counter() - t0})
 
 
+def _first_step_guess(odo, depths, cfg, name) -> np.ndarray:
+    """Initial guess (4, 4) of frame 1 in frame 0's camera frame for the hybrid tracker.
+
+    A step has the previous step's motion as its guess (constant velocity); the first has none and
+    starts at the identity. Frame 1 is registered from the identity, frame 2 against frame 1 from
+    that step, and frame 1 again from the step 1 -> 2; the start with the lower inlier RMSE wins
+    (the identity when anything fails: the main loop then reports it as usual).
+    """
+    eye = np.eye(4)
+    if not cfg.first_step_retry or len(depths) < 3 or not all(_frame_usable(depths[i], cfg) for i in range(3)):
+        return eye
+    try:
+        T10, _, rmse_eye = odo.register(1, 0, eye)
+        T21, _, _ = odo.register(2, 1, T10)
+        T10b, _, rmse_b = odo.register(1, 0, T21)
+    except _TrackingFailure:
+        return eye
+    if rmse_b < rmse_eye:
+        moved = _rot_angle_deg(np.linalg.inv(T10) @ T10b)
+        log.info("%s: frame 1 registered again from the step 1 -> 2: inlier RMSE %.4f -> %.4f, "
+                 "pose moved %.2f deg", name, rmse_eye, rmse_b, moved)
+        return T21
+    return eye
+
+
 def _track_hybrid(colors, depths, K, cfg, dev, name, book):
     N = len(depths)
     odo = _HybridOdometry(colors, depths, K, cfg, dev)
+    first_guess = _first_step_guess(odo, depths, cfg, name)
     f2m = None  # created lazily for the fallback
     keyframes = [0]
     edges = []  # (src, tgt, T_src_to_tgt, information, uncertain)
@@ -609,6 +643,8 @@ def _track_hybrid(colors, depths, K, cfg, dev, name, book):
                 break
             continue
         P_pred = _velocity_prediction(book.P, i) if book.tracked[i - 1] else book.P[kf]
+        if i == 1:
+            P_pred = book.P[0] @ first_guess
         try:
             T, fit, rmse = odo.register(i, kf, np.linalg.inv(book.P[kf]) @ P_pred)
             book.success(i, book.P[kf] @ T, fit, rmse, "hybrid")

@@ -857,6 +857,17 @@ $defs:
           steps: ICP''s projective association needs the surfaces within ``icp_distance``); else from
           the constant-velocity prediction.'
         default: false
+      first_step_retry:
+        type: boolean
+        description: 'Hybrid: the first step has no motion to predict it from, so it starts at the identity
+          and can converge to a wrong pose. With this on, frame 1 is also registered starting from the
+          motion of the step 1 -> 2 and the registration with the lower inlier RMSE starts the track (2
+          extra registrations per sequence). Measured (benchmarks/bench_rgbd_start.py, 30 chair walk-arounds
+          of the learning bench, 7-13 deg steps): off, 3 first steps 4.0-4.9 deg and 7-10 cm off with
+          every later step within 0.1 deg (inlier RMSE 0.007-0.010 against 0.0014-0.0016 from the right
+          start), and the gate excluded those 3 sequences for the break; on, every first step within 0.08
+          deg.'
+        default: true
       odometry_iterations:
         type: array
         description: Hybrid odometry iterations per pyramid level (finest first, Open3D's order).

@@ -269,34 +269,63 @@ def test_tracking_gaps_split_the_path_and_the_longest_piece_is_kept():
     np.testing.assert_array_equal(np.flatnonzero(longest_tracked_run([1, 1, 0, 1, 1])), [0, 1])
 
 
+def _bench_chair(index: int, root: Path):
+    """A chair walk-around of the learning bench (flat light, no shadows, 7-13 deg steps): frames,
+    depth (metres), K and the true cameras."""
+    synth = pytest.importorskip("vpdr.synth")
+    cfg = synth.SynthConfig(n_frames=(30, 36), ambient=1.0, shadows=False, max_step_deg=0.0)
+    synth.generate_sequence("chair", index, root / "seq", root / "gt", cfg, seed=0)
+    colors = np.stack([seqio.read_rgb(p) for p in seqio.list_frames(root / "seq" / seqio.RGB_DIR)])
+    depths = np.stack([seqio.read_depth_png(p) for p in seqio.list_frames(root / "seq" / seqio.DEPTH_DIR)])
+    K = seqio.read_intrinsics(root / "seq" / seqio.INTRINSICS)["K"]
+    return colors, depths, K, seqio.read_cameras(root / "gt" / seqio.CAMERAS)
+
+
+def _step_errors_deg(cams, res, frames):
+    from vpdr.metrics.pose import relative_pose_errors
+
+    steps = np.stack([np.arange(len(frames) - 1), np.arange(1, len(frames))], 1)
+    return relative_pose_errors(cams["R"][frames], cams["T"][frames], res.R, res.T, pairs=steps)[0]
+
+
 def test_a_first_step_from_rest_that_converges_wrong_is_registered_again(tmp_path):
     """The first step has no motion to start from (RGBDConfig.first_step_retry).
 
-    This chair walk-around (the learning bench's chair 27: flat light, no shadows, 8-11 deg steps)
-    is one whose first step, registered from the identity, converged 4.1 deg and 8 cm off on the
-    developers' machine while every later step was within 0.1 deg, and the quality gate then
-    excluded the sequence (frames 0-1 agree on 26% of their depth and colour). Whatever the start
-    does on another machine, the default tracker must get the first step right and the gate must
-    keep the start.
+    The bench's chair 27 is one whose first step, registered from the identity, converged 4.1 deg
+    and 8 cm off on the developers' machine while every later step was within 0.1 deg, and the
+    quality gate then excluded the sequence (frames 0-1 agree on 26% of their depth and colour).
+    Whatever the start does on another machine, the default tracker must get the first step right
+    and the gate must keep the start.
     """
-    synth = pytest.importorskip("vpdr.synth")
-    from vpdr.metrics.pose import relative_pose_errors
     from vpdr.reconstruct.quality import QualityConfig, frame_agreement
 
-    cfg = synth.SynthConfig(n_frames=(30, 36), ambient=1.0, shadows=False, max_step_deg=0.0)
-    synth.generate_sequence("chair", 27, tmp_path / "seq", tmp_path / "gt", cfg, seed=0)
+    colors, depths, K, cams = _bench_chair(27, tmp_path)
     n = 6
-    colors = np.stack([seqio.read_rgb(p) for p in seqio.list_frames(tmp_path / "seq" / seqio.RGB_DIR)[:n]])
-    depths = np.stack([seqio.read_depth_png(p) for p in seqio.list_frames(tmp_path / "seq" / seqio.DEPTH_DIR)[:n]])
-    K = seqio.read_intrinsics(tmp_path / "seq" / seqio.INTRINSICS)["K"]
-    cams = seqio.read_cameras(tmp_path / "gt" / seqio.CAMERAS)
+    colors, depths = colors[:n], depths[:n]
     res = track_rgbd(colors, depths, K, RGBDConfig(), name="chair_27")
     assert res.tracked.all()
-    steps = np.stack([np.arange(n - 1), np.arange(1, n)], 1)
-    e_R, _ = relative_pose_errors(cams["R"][:n], cams["T"][:n], res.R, res.T, pairs=steps)
+    e_R = _step_errors_deg(cams, res, np.arange(n))
     assert e_R.max() < 0.5, e_R  # degrees, every step (the first included)
     C, C_gt = invert_pose(res.R[:2], res.T[:2])[1], invert_pose(cams["R"][:2], cams["T"][:2])[1]
     step, step_gt = C[1] - C[0], C_gt[1] - C_gt[0]
     assert abs(np.linalg.norm(step) - np.linalg.norm(step_gt)) < 0.01  # metres
     agree = frame_agreement(depths, K, res.R, res.T, colors)
     assert agree[0] >= QualityConfig().min_frame_agreement, agree
+
+
+def test_a_view_of_the_far_room_is_still_tracked(tmp_path):
+    """Fitness counts the pixels with depth in range (RGBDConfig.min_fitness).
+
+    The bench's chair 6 turns to the far side of the room near the end of its path: at frames
+    26-28, 32-48% of the pixels lie beyond depth_max (4 m), and hybrid odometry's fitness over all
+    pixels was 0.23-0.29 at the true pose; the tracker used to reject those frames and lose the
+    rest of the video (8 of 34 frames). Every frame must be tracked and every step right.
+    """
+    colors, depths, K, cams = _bench_chair(6, tmp_path)
+    frames = np.arange(20, len(colors))
+    far = (depths[frames] > RGBDConfig().depth_max).mean((1, 2))
+    assert far.max() > 0.35, far  # the view this test is about (the generator's, not Open3D's)
+    res = track_rgbd(colors[frames], depths[frames], K, RGBDConfig(), name="chair_6")
+    assert res.tracked.all(), res.reason
+    e_R = _step_errors_deg(cams, res, frames)
+    assert e_R.max() < 0.5, e_R

@@ -80,7 +80,14 @@ class RGBDConfig:
     min_frame_valid_fraction: float = 0.05
     """A frame with fewer valid depth pixels in [depth_min, depth_max] is not tracked (predicted)."""
     min_fitness: float = 0.3
-    """Minimum fraction of pixels with a correspondence for a registration to be accepted."""
+    """Minimum fraction of pixels with a correspondence for a registration to be accepted. Hybrid
+    odometry counts it over the source frame's pixels with depth in [depth_min, depth_max]: its
+    fitness is over all pixels, so a view of the far room (measured: 32-48% of a chair video's
+    pixels beyond depth_max for 3 frames) fell below 0.3 at the right pose and the track was lost
+    for the rest of the video. Over 30 chair videos (3258 registrations from the true, a rest and a
+    two-step start): the right ones >= 0.42 of the usable pixels (21 of them < 0.3 of all pixels);
+    fitness does not tell a wrong registration (median 0.59) from a right one (0.68): it only
+    guards against degenerate ones; wrong ones show in the inlier RMSE and the quality gate."""
     max_consecutive_failures: int = 10
     """After this many failed frames in a row the sequence stops (remaining frames untracked)."""
     # --- frame-to-model (TSDF) ---
@@ -326,9 +333,16 @@ class _HybridOdometry:
         except RuntimeError as e:  # "Singular 6x6 linear system" on degenerate frames
             raise _TrackingFailure(f"hybrid odometry {src}->{tgt}: {_o3d_message(e)}") from e
         T = r.transformation.numpy()
-        if not np.all(np.isfinite(T)) or r.fitness < self.cfg.min_fitness:
-            raise _TrackingFailure(f"hybrid odometry {src}->{tgt}: fitness {r.fitness:.2f}")
+        usable = self.usable_fraction(src)
+        if not np.all(np.isfinite(T)) or r.fitness < self.cfg.min_fitness * usable:
+            raise _TrackingFailure(f"hybrid odometry {src}->{tgt}: fitness {r.fitness / max(usable, 1e-9):.2f} "
+                                   f"of the pixels with depth in range ({r.fitness:.2f} of all)")
         return T, float(r.fitness), float(r.inlier_rmse)
+
+    def usable_fraction(self, i):
+        """Fraction of frame i's pixels with depth in [depth_min, depth_max] (what the odometry uses)."""
+        d = self.depths[i]
+        return float(np.mean((d >= self.cfg.depth_min) & (d <= self.cfg.depth_max)))
 
     def median_depth(self, i):
         d = self.depths[i]

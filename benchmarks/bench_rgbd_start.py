@@ -9,9 +9,17 @@ translation (metres) error against the truth, the worst later step, the median r
 registered fraction, the gate's frame agreement (min over consecutive frames), its verdict and
 reason, and the seconds spent tracking.
 
+``--pairs OUT`` also registers every consecutive pair of every sequence (hybrid odometry, no
+fitness limit) from three starts: the true relative pose, rest (the identity) and twice the true
+step, and writes one row per registration to OUT: its raw fitness (a fraction of all pixels), the
+fitness over the source frame's pixels with depth in range (what ``RGBDConfig.min_fitness`` is
+compared with), the inlier RMSE and the rotation / translation error, so that the acceptance test
+can be read against right (< 0.3 deg) and wrong (> 1 deg) registrations.
+
 Usage::
 
-    python benchmarks/bench_rgbd_start.py --workdir RUN --category chair --out benchmarks/results/rgbd_start.csv
+    python benchmarks/bench_rgbd_start.py --workdir RUN --category chair --out benchmarks/results/rgbd_start.csv \
+        [--pairs benchmarks/results/rgbd_fitness.csv]
 """
 
 from __future__ import annotations
@@ -78,11 +86,60 @@ def bench_sequence(seq_dir: Path, frames_dir: Path, gt_dir: Path, category: str,
     }
 
 
+PAIR_COLUMNS = ["category", "sequence", "frame", "start", "fitness", "fitness_usable", "usable_fraction",
+                "inlier_rmse", "rot_err_deg", "trans_err_m"]
+
+
+def pair_fitness(seq_dir: Path, gt_dir: Path, category: str) -> list[dict]:
+    """Every consecutive pair registered from the true pose, rest and twice the step (no fitness limit)."""
+    import open3d.core as o3c
+
+    from vpdr.geometry import geodesic_angle, invert_pose
+    from vpdr.io import sequence as seqio
+    from vpdr.reconstruct import rgbd
+
+    cfg = rgbd.RGBDConfig(min_fitness=0.0)
+    colors = np.stack([seqio.read_rgb(p) for p in seqio.list_frames(seq_dir / seqio.RGB_DIR)])
+    depths = np.stack([seqio.read_depth_png(p) for p in seqio.list_frames(seq_dir / seqio.DEPTH_DIR)])
+    K = seqio.read_intrinsics(seq_dir / seqio.INTRINSICS)["K"]
+    cams = seqio.read_cameras(gt_dir / seqio.CAMERAS)
+    c, d, Ks = rgbd._resize(colors, depths, K, cfg.working_scale)  # the tracker's own working size
+    odo = rgbd._HybridOdometry(c, d, Ks, cfg, o3c.Device(rgbd.DEVICE))
+    Rw, Cw = invert_pose(cams["R"], cams["T"])  # camera-to-world
+    P = np.tile(np.eye(4), (len(d), 1, 1))
+    P[:, :3, :3], P[:, :3, 3] = Rw, Cw
+    rows = []
+    for i in range(1, len(d)):
+        true = np.linalg.inv(P[i - 1]) @ P[i]  # frame i in frame i-1's camera
+        usable = odo.usable_fraction(i)
+        for start, init in (("true", true), ("rest", np.eye(4)), ("twice_the_step", true @ true)):
+            T, fit, rmse = odo.register(i, i - 1, init)
+            rows.append({"category": category, "sequence": seq_dir.name, "frame": i, "start": start,
+                         "fitness": fit, "fitness_usable": fit / max(usable, 1e-9), "usable_fraction": usable,
+                         "inlier_rmse": rmse,
+                         "rot_err_deg": float(np.degrees(geodesic_angle(T[:3, :3] @ true[:3, :3].T))),
+                         "trans_err_m": float(np.linalg.norm(T[:3, 3] - true[:3, 3]))})
+    return rows
+
+
+def _summarize_pairs(rows: list[dict], min_fitness: float) -> None:
+    a = {k: np.array([r[k] for r in rows], float) for k in ("fitness", "fitness_usable", "inlier_rmse", "rot_err_deg")}
+    right, wrong = a["rot_err_deg"] < 0.3, a["rot_err_deg"] > 1.0
+    print(f"{len(rows)} registrations: {right.sum()} right (< 0.3 deg), {wrong.sum()} wrong (> 1 deg)")
+    for k in ("fitness", "fitness_usable", "inlier_rmse"):
+        print(f"  {k}: right min {a[k][right].min():.3f} median {np.median(a[k][right]):.3f}; "
+              f"wrong median {np.median(a[k][wrong]):.3f} max {a[k][wrong].max():.3f}")
+    for k in ("fitness", "fitness_usable"):
+        print(f"  {k} < {min_fitness}: {(a[k][right] < min_fitness).sum()} right rejected, "
+              f"{(a[k][wrong] >= min_fitness).sum()} wrong accepted")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workdir", type=Path, required=True, help="a DAG run folder with resources/synth/<category>")
     ap.add_argument("--category", default="chair")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "rgbd_start.csv")
+    ap.add_argument("--pairs", type=Path, default=None, help="also write every pair's registrations here")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     root = args.workdir / "resources" / "synth" / args.category
@@ -114,6 +171,18 @@ def main(argv=None) -> None:
         exc = sum(r["status"] != "ok" for r in sel)
         print(f"first_step_retry={retry}: first step > 1 deg off on {bad}/{len(sel)}, gate excludes {exc}")
     print(f"wrote {os.path.relpath(args.out)}")
+    if args.pairs is not None:
+        from vpdr.reconstruct.rgbd import RGBDConfig
+
+        pairs = [r for seq in seqs if (frames / seq.name).is_dir()
+                 for r in pair_fitness(seq, root / "ground_truth" / seq.name, args.category)]
+        args.pairs.parent.mkdir(parents=True, exist_ok=True)
+        with open(args.pairs, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=PAIR_COLUMNS)
+            w.writeheader()
+            w.writerows(pairs)
+        _summarize_pairs(pairs, RGBDConfig().min_fitness)
+        print(f"wrote {os.path.relpath(args.pairs)}")
 
 
 if __name__ == "__main__":

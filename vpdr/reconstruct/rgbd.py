@@ -85,9 +85,10 @@ class RGBDConfig:
     fitness is over all pixels, so a view of the far room (measured: 32-48% of a chair video's
     pixels beyond depth_max for 3 frames) fell below 0.3 at the right pose and the track was lost
     for the rest of the video. Over 30 chair videos (2868 registrations from the true, a rest and a
-    two-step start; benchmarks/recorded/rgbd_fitness.csv): the right ones >= 0.42 of the usable pixels (21 of them < 0.3 of all pixels);
-    fitness does not tell a wrong registration (median 0.58) from a right one (0.68): it only
-    guards against degenerate ones; wrong ones show in the inlier RMSE and the quality gate."""
+    two-step start; benchmarks/recorded/rgbd_fitness.csv): the right ones >= 0.42 of the usable
+    pixels (21 of them < 0.3 of all pixels); fitness does not tell a wrong registration (median
+    0.58) from a right one (0.68): it only guards against degenerate ones; wrong ones show in the
+    inlier RMSE and the quality gate."""
     max_consecutive_failures: int = 10
     """After this many failed frames in a row the sequence stops (remaining frames untracked)."""
     # --- frame-to-model (TSDF) ---

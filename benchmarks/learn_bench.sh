@@ -350,3 +350,27 @@ cp -r "$RUNS/no_scene_cues_chair/resources" "$RUNS/chair_recon/"
     --rerun-triggers mtime --directory "$RUNS/chair_recon" results/models/chair/vpdr/stage1.pt
 .venv/bin/python benchmarks/bench_generalization.py --categories chair --out "$OUT" --append \
     --workdir "$RUNS/chair_recon" --setting no_scene_cues_chair_recon_full_seed1 --methods vpdr
+# 21. the paper's ablations on chairs, seeds 0 and 1 (step 17's data): full (plain 2000 steps; seed 1 is
+#     step 20's chair_full_seed1), NoProb, NoDepth, NoAug, each scored by the bench protocol
+for s in 0 1; do
+    [ "$s" = 1 ] || .venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" \
+        --category chair --steps 2000 --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" \
+        "$RUNS/chairs.yaml" --out "${OUT%generalization.csv}stage1_levers.csv" --append \
+        --set "${FULL[@]}" --seed 0 --setting chair_full_seed0
+    for v in noprob nodepth noaug; do
+        case $v in
+            noprob) SET=("${FULL[@]}" train.prob=false); NAME=full_noprob ;;
+            nodepth) SET=("${FULL[@]}" model.depth_branch=false); NAME=full_nodepth ;;
+            noaug) SET=("${BASE[@]}" augment.enabled=false "${NOBG[@]}"); NAME=noaug ;;
+        esac
+        .venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" --category chair \
+            --steps 2000 --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" "$RUNS/chairs.yaml" \
+            --out "${OUT%generalization.csv}stage1_levers.csv" --append --set "${SET[@]}" --seed $s \
+            --setting "chair_${NAME}_seed$s"
+    done
+    for n in full_seed0 full_noprob_seed$s full_nodepth_seed$s noaug_seed$s; do
+        [ "$n" = full_seed0 ] && [ "$s" = 1 ] && continue
+        python_chair --setting "no_scene_cues_chair_ablation_$n" --methods vpdr \
+            --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_$n/stage1.pt"
+    done
+done

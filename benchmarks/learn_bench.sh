@@ -374,3 +374,17 @@ for s in 0 1; do
             --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_$n/stage1.pt"
     done
 done
+# 22. chairs on their own reconstructions again after the RGBD tracking fixes (rgbd.first_step_retry; fitness
+#     over the pixels with depth in range): step 20's run folder, the 3 sequences the fixes changed
+#     (bench_rgbd_start.py: seq006, seq027, seq028) reconstructed again, VpDR-Net retrained and scored
+.venv/bin/python benchmarks/bench_rgbd_start.py --workdir "$RUNS/chair_recon" --category chair \
+    --out "${OUT%generalization.csv}rgbd_start.csv" --pairs "${OUT%generalization.csv}rgbd_fitness.csv"
+for s in seq006 seq027 seq028; do
+    rm -rf "$RUNS/chair_recon/results/stores/recon/chair/$s.zarr" "$RUNS/chair_recon/results/reconstruction/chair/$s.json" \
+        "$RUNS/chair_recon/results/clouds/chair/$s.ply"
+done
+rm -f "$RUNS/chair_recon/results/models/chair/vpdr/stage1.pt"
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" "$ROOT/$RUNS/recon_full.yaml" --config seed=1 \
+    --rerun-triggers mtime --directory "$RUNS/chair_recon" results/models/chair/vpdr/stage1.pt
+.venv/bin/python benchmarks/bench_generalization.py --categories chair --out "$OUT" --append \
+    --workdir "$RUNS/chair_recon" --setting no_scene_cues_chair_recon_full_seed1_tracking_fixes --methods vpdr

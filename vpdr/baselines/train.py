@@ -167,8 +167,11 @@ def train_vpnet(stores, poses, out_path, model_cfg: ModelConfig, cfg: BaselineCo
         try:
             frame = level_camera(np.concatenate([R for R, _ in poses]))
         except ValueError as e:
-            raise ValueError(f"{e}; VPNet's viewpoint angles need upright videos: set baselines.vpnet_angles: "
-                             f"camera for captures without a common up") from None
+            # e.g. VPNet + aligned on a toy category whose two videos the alignment turned upside down
+            # relative to each other: the baseline falls back to the camera angles (recorded in the
+            # checkpoint's vpnet_frame: None) rather than failing the DAG for every other table.
+            log.warning("%s; VPNet trains with the camera Euler angles instead (baselines.vpnet_angles: "
+                        "camera)", e)
     torch.manual_seed(seed)
     net = VPNet(model_cfg, n_bins=cfg.n_bins, head=cfg.vpnet_head, frame=frame)
     data = FrameBatches(stores, poses, model_cfg.height, model_cfg.width, cfg.batch_size, seed, cfg.steps,

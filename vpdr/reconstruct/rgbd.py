@@ -311,6 +311,7 @@ class _HybridOdometry:
         self.intr = o3c.Tensor(K, o3c.float64, dev)  # odometry unprojects at integer pixel centres
         self.colors, self.depths = colors, depths
         self._cache: dict[int, o3d.t.geometry.RGBDImage] = {}
+        self._usable: dict[int, float] = {}
         self.params = o3d.t.pipelines.odometry.OdometryLossParams(
             depth_outlier_trunc=cfg.depth_outlier_trunc
         )
@@ -341,9 +342,10 @@ class _HybridOdometry:
         return T, float(r.fitness), float(r.inlier_rmse)
 
     def usable_fraction(self, i):
-        """Fraction of frame i's pixels with depth in [depth_min, depth_max] (what the odometry uses)."""
-        d = self.depths[i]
-        return float(np.mean((d >= self.cfg.depth_min) & (d <= self.cfg.depth_max)))
+        """Fraction of frame i's pixels with depth in [depth_min, depth_max] (cached: keyframes recur)."""
+        if i not in self._usable:
+            self._usable[i] = _in_range_fraction(self.depths[i], self.cfg)
+        return self._usable[i]
 
     def median_depth(self, i):
         d = self.depths[i]
@@ -456,9 +458,13 @@ def longest_tracked_run(tracked) -> np.ndarray:
     return out
 
 
+def _in_range_fraction(depth, cfg) -> float:
+    """Fraction of a frame's pixels with depth in [depth_min, depth_max] (what the trackers use)."""
+    return float(((depth >= cfg.depth_min) & (depth <= cfg.depth_max)).mean())
+
+
 def _frame_usable(depth, cfg):
-    ok = (depth >= cfg.depth_min) & (depth <= cfg.depth_max)
-    return float(ok.mean()) >= cfg.min_frame_valid_fraction
+    return _in_range_fraction(depth, cfg) >= cfg.min_frame_valid_fraction
 
 
 def track_rgbd(colors, depths, K, cfg: RGBDConfig | None = None, name: str = "sequence") -> RGBDResult:

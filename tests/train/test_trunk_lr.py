@@ -112,3 +112,29 @@ def test_vpnet_frozen_trunk(tmp_path, toy_data, head, angles):
         from vpdr.geometry import level_camera
 
         np.testing.assert_allclose(net.frame, level_camera(P["R"]), atol=1e-12)
+
+
+def test_vpnet_viewpoint_angles_without_a_common_up_fall_back_to_camera_angles(tmp_path, toy_data, caplog):
+    """Poses whose cameras' up directions cancel (every other frame upside down, as an alignment that
+    turned one video over) cannot be levelled: VPNet warns and trains on the camera angles, and the
+    checkpoint says so (vpnet_frame: None), instead of failing the rule."""
+    import logging
+
+    from vpdr.evaluate.run import load_vpnet
+    from vpdr.geometry import level_camera
+
+    store, _ = toy_data
+    P = open_store(store).poses()
+    R = P["R"].copy()
+    n = len(R) - len(R) % 2  # an even number of frames, half of them turned over
+    R[1:n:2] = np.diag([-1.0, -1.0, 1.0]) @ R[1:n:2]  # 180 deg about the optical axis: -y flips
+    with pytest.raises(ValueError, match="share no up"):
+        level_camera(R[:n])
+    cfg = BaselineConfig(steps=3, batch_size=4, vpnet_head="phi_vp", vpnet_angles="viewpoint")
+    out = tmp_path / "vpnet.pt"
+    with caplog.at_level(logging.WARNING):
+        train_vpnet([store], [(R[:n], P["T"][:n])], out, TINY, cfg, seed=0)
+    assert any("camera Euler angles instead" in r.getMessage() for r in caplog.records)
+    ck = load_checkpoint(out)
+    assert ck["vpnet_frame"] is None
+    assert load_vpnet(out).frame is None  # evaluation reads the same angles back

@@ -388,3 +388,26 @@ rm -f "$RUNS/chair_recon/results/models/chair/vpdr/stage1.pt"
     --rerun-triggers mtime --directory "$RUNS/chair_recon" results/models/chair/vpdr/stage1.pt
 .venv/bin/python benchmarks/bench_generalization.py --categories chair --out "$OUT" --append \
     --workdir "$RUNS/chair_recon" --setting no_scene_cues_chair_recon_full_seed1_tracking_fixes --methods vpdr
+# 23. cars on their own COLMAP reconstructions: step 9's car config rendered with seed 1 (other instances,
+#     scenes and test images than step 9's seed 0), every training video through SfM and the gate
+#     (recon_full.yaml: training_stores: recon), VpDR-Net's full setting seed 1 as a plain run and with
+#     restarts (as step 16), VPNet + aligned and supervised on the same frames (step 18's VP overlays), and
+#     the same videos on oracle stores with restarts (what the reconstructions change)
+CAR=("${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/recon_full.yaml")
+"${CAR[@]}" --config seed=1 --rerun-triggers mtime --directory "$RUNS/car_recon" "${DATA[@]}" results/models/car/vpdr/stage1.pt
+"${CAR[@]}" "${VP[@]}" --config seed=1 --rerun-triggers mtime --directory "$RUNS/car_recon" \
+    results/models/car/vpnet_aligned/model.pt results/models/car/vpnet_supervised/model.pt
+python_bench --workdir "$RUNS/car_recon" --setting no_scene_cues_car_recon_full_seed1
+.venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/car_recon" --categories car \
+    --out "${OUT%generalization.csv}alignment_car_recon.csv"
+echo "train: {restarts: 3, restart_steps: 1000}" > "$RUNS/restarts3.yaml"
+for stores in recon oracle; do
+    mkdir -p "$RUNS/car_${stores}_restarts/results"
+    cp -r "$RUNS/car_recon/resources" "$RUNS/car_${stores}_restarts/"
+    [ "$stores" = oracle ] || for d in stores reconstruction clouds frames; do
+        cp -r "$RUNS/car_recon/results/$d" "$RUNS/car_recon_restarts/results/"; done
+    "${CAR[@]}" "$ROOT/$RUNS/restarts3.yaml" --config seed=1 training_stores=$stores --rerun-triggers mtime \
+        --directory "$RUNS/car_${stores}_restarts" results/models/car/vpdr/stage1.pt
+    python_bench --workdir "$RUNS/car_${stores}_restarts" --setting "no_scene_cues_car_${stores}_full_restarts3_seed1" \
+        --methods vpdr
+done

@@ -40,6 +40,14 @@ training views were):
   and scenes: ``resources/synth/<c>/validation_single``, rendered once with the run's generator
   settings). The test instances are never used to choose a setting: these columns are what a
   setting is chosen on;
+- ``single_image_e_R_val_fit`` (``_ci90``, ``flip_rate_val_fit``): every test image scored with
+  T_G fitted on all the validation images instead, as the paper does for Pascal3D (supp. "Absolute
+  pose evaluation protocol": T_G from the held-out *training* set, then used on the test set). The
+  fit is Umeyama on camera centres: with 20-40% of the predicted centres on the wrong side of the
+  object it can turn every answer, so where it is fitted matters (README "Where T_G is fitted");
+- ``single_image_e_R_identity``: every test image scored with no T_G at all. Only meaningful for
+  ``vpnet_supervised``, which is trained in the generator's frame: it is that network's own error,
+  with nothing of the fit in it;
 - ``*_ci90``: bootstrap 90% interval of those medians (differences inside it are noise).
 """
 
@@ -60,7 +68,8 @@ from vpdr.evaluate.diagnose import edited_images
 from vpdr.evaluate.predictions import vpdr_outputs, vpnet_outputs
 from vpdr.evaluate.run import absolute_errors, checkpoint_views, load_vpdr, load_vpnet
 from vpdr.evaluate.testsets import as_training_views, load_heldout_sequences, load_single_image
-from vpdr.metrics.pose import median_camera_distance, relative_pose_errors
+from vpdr.geometry import geodesic_angle
+from vpdr.metrics.pose import absolute_pose_errors, fit_global_similarity, median_camera_distance, relative_pose_errors
 from vpdr.synth import SynthConfig, generate_testset
 from vpdr.train import load_checkpoint
 
@@ -71,7 +80,8 @@ COLUMNS = ["category", "method", "setting", "single_image_e_R", "heldout_e_R", "
            "n_heldout_frames", "validation_single_image_e_R", "validation_flip_rate",
            "single_image_e_R_ci90", "validation_single_image_e_R_ci90", "n_validation_images",
            "heldout_e_R_loso", "heldout_object_removed_e_R", "object_removed_blind_p", "single_image_e_C",
-           "single_image_e_C_rel"]
+           "single_image_e_C_rel", "single_image_e_R_val_fit", "single_image_e_R_val_fit_ci90",
+           "flip_rate_val_fit", "single_image_e_R_identity"]
 BLIND_DRAWS = 1000
 
 
@@ -197,6 +207,9 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         e_held_removed = absolute_errors(dataclasses.replace(ts_held, images=imgs_h, K=K_h), Rhr, Thr, metric)[0]
         Rv, Tv = predict(method, model, val.images, val.K)
         e_val = absolute_errors(val, Rv, Tv, metric)[0]
+        tg_val = fit_global_similarity(val.R, val.T, Rv, Tv, with_scale=not metric)
+        e_val_fit = absolute_pose_errors(single.R, single.T, R, T, tg_val)[0]
+        e_identity = np.degrees(geodesic_angle(R, single.R))
         imgs, K = edited_images(single, "object box removed")
         Rr, Tr = predict(method, model, imgs, K)
         e_removed = absolute_errors(dataclasses.replace(single, images=imgs, K=K), Rr, Tr, metric)[0]
@@ -216,6 +229,10 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
             "single_image_e_C": float(np.median(e_C_single)),
             "single_image_e_C_rel": float(np.median(e_C_single) / median_camera_distance(single.R[single.test],
                                                                                      single.T[single.test])),
+            "single_image_e_R_val_fit": float(np.median(e_val_fit)),
+            "single_image_e_R_val_fit_ci90": median_ci90(e_val_fit, seed),
+            "flip_rate_val_fit": float(np.mean(e_val_fit > FLIP_DEG)),
+            "single_image_e_R_identity": float(np.median(e_identity)),
         })
         print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
               flush=True)

@@ -411,3 +411,44 @@ for stores in recon oracle; do
     python_bench --workdir "$RUNS/car_${stores}_restarts" --setting "no_scene_cues_car_${stores}_full_restarts3_seed1" \
         --methods vpdr
 done
+# 24. how many training videos, and the input size, on step 9's car data rendered again (seed 0, oracle
+#     stores): VPNet supervised (step 18's VP overlays) with 30 videos at 96x128 (step 18 again), with 60
+#     videos (the first 30 the same, held-out seq060-063) and with 30 videos at 144x192 (the single-image
+#     crops rendered at that size too), seeds 0 and 1; then VpDR-Net's full setting with restarts (step
+#     16) and VPNet + aligned on the 60 videos. Every row also scores T_G fitted on the validation images
+#     (`single_image_e_R_val_fit`, the paper's Pascal3D protocol) and with no T_G (`_identity`)
+printf 'categories:\n  car: {n_train_sequences: 60}\n' > "$RUNS/seq60.yaml"
+printf 'model: {height: 144, width: 192}\nsynth: {test_height: 144, test_width: 192, test_focal: 360.0}\n' \
+    > "$RUNS/res144.yaml"
+grep -v training_stores "$RUNS/recon_full.yaml" > "$RUNS/full_oracle.yaml"
+for s in 0 1; do
+    for lever in res96 seq60 res144; do
+        case $lever in
+            res96) EXTRA=(); N=30; HELD=(30 31 32 33) ;;
+            seq60) EXTRA=("$ROOT/$RUNS/seq60.yaml"); N=60; HELD=(60 61 62 63) ;;
+            res144) EXTRA=("$ROOT/$RUNS/res144.yaml"); N=30; HELD=(30 31 32 33) ;;
+        esac
+        D=(resources/synth/car/testset); for i in "${HELD[@]}"; do D+=("resources/synth/car/sequences/seq0$i"); done
+        "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "${VP[@]}" "${EXTRA[@]}" --directory "$RUNS/car_$lever" "${D[@]}" \
+            results/models/car/vpnet_supervised/model.pt --config seed=$s --rerun-triggers mtime \
+            --allowed-rules $([ "$s" = 0 ] && echo synth_sequence synth_testset oracle_store oracle_cloud) train_vpnet \
+            --forcerun train_vpnet
+        .venv/bin/python benchmarks/bench_generalization.py --categories car --out "$OUT" --append \
+            --workdir "$RUNS/car_$lever" --setting "no_scene_cues_car_${lever}_vpnet_seed$s" \
+            --methods vpnet_supervised --n-train $N --metric 0
+    done
+done
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/full_oracle.yaml" "$ROOT/$RUNS/restarts3.yaml" \
+    "$ROOT/$RUNS/seq60.yaml" --rerun-triggers mtime --directory "$RUNS/car_seq60" results/models/car/vpdr/stage1.pt
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "${VP[@]}" "$ROOT/$RUNS/seq60.yaml" --rerun-triggers mtime \
+    --directory "$RUNS/car_seq60" results/models/car/vpnet_aligned/model.pt
+python_bench --workdir "$RUNS/car_seq60" --setting no_scene_cues_car_seq60 --methods vpdr vpnet_aligned
+.venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/car_seq60" --categories car \
+    --out "${OUT%generalization.csv}alignment_car_seq60.csv"
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/full_oracle.yaml" "$ROOT/$RUNS/restarts3.yaml" \
+    --rerun-triggers mtime --directory "$RUNS/car_res96" results/models/car/vpdr/stage1.pt
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "${VP[@]}" --rerun-triggers mtime --directory "$RUNS/car_res96" \
+    results/models/car/vpnet_aligned/model.pt
+python_bench --workdir "$RUNS/car_res96" --setting no_scene_cues_car_res96 --methods vpdr vpnet_aligned
+.venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/car_res96" --categories car \
+    --out "${OUT%generalization.csv}alignment_car_res96.csv"

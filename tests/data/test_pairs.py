@@ -45,6 +45,24 @@ def test_max_frame_gap(tmp_path, rng):
     assert gap.min() >= 1 and gap.max() <= 2
 
 
+def test_first_sequences_curriculum_draws_from_the_first_stores_then_all(tmp_path, rng):
+    """Steps before first_sequences_steps draw only stores [0, first_sequences); from that step on
+    the batches are those of a loader without the curriculum (a pure function of seed and step)."""
+    stores = [make_store(tmp_path / f"s{i}.zarr", rng, N=3, H=8, W=8) for i in range(5)]
+    base = dict(height=4, width=4, batch_size=40)
+    plain = PairBatches(stores, DataConfig(**base), seed=1, n_steps=20)
+    cur = PairBatches(stores, DataConfig(**base, first_sequences=2, first_sequences_steps=10), seed=1, n_steps=20)
+    early = {si for step in range(10) for si, _, _ in cur.draw_pairs(step)}
+    assert early == {0, 1}
+    assert len({si for step in range(10) for si, _, _ in plain.draw_pairs(step)}) == 5
+    for step in (10, 11, 19):
+        assert cur.draw_pairs(step) == plain.draw_pairs(step)
+    late = {si for step in range(10, 20) for si, _, _ in cur.draw_pairs(step)}
+    assert late == set(range(5))
+    with pytest.raises(ValueError, match="first_sequences"):
+        DataConfig(**base, first_sequences=-1).validate()
+
+
 def test_quality_gate_filters_stores(tmp_path, rng):
     a, b = make_store(tmp_path / "a.zarr", rng), make_store(tmp_path / "b.zarr", rng)
     qa, qb = tmp_path / "a.json", tmp_path / "b.json"

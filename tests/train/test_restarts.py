@@ -75,3 +75,18 @@ def test_restart_window_always_holds_a_logged_step(tmp_path):
 def test_restarts_need_restart_steps_within_the_schedule(restart_steps):
     with pytest.raises(ValueError, match="train.restart_steps"):
         TrainConfig(steps=24, restarts=2, restart_steps=restart_steps)
+
+
+@pytest.mark.parametrize("kw", [dict(first_sequences=-1), dict(first_sequences=2, first_sequences_steps=25)])
+def test_first_sequences_curriculum_must_lie_within_the_schedule(kw):
+    with pytest.raises(ValueError, match="train.first_sequences"):
+        TrainConfig(steps=24, **kw)
+
+
+def test_first_sequences_reach_stage_1s_loader():
+    """train.first_sequences reaches stage 1's pair loader."""
+    from vpdr.models import ModelConfig
+    from vpdr.train.stage1 import data_config
+
+    views = data_config(ModelConfig(), TrainConfig(steps=24, first_sequences=2, first_sequences_steps=12))
+    assert (views.first_sequences, views.first_sequences_steps) == (2, 12)

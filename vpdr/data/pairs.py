@@ -85,6 +85,9 @@ class DataConfig:
     #   camera farther away along the ray to the object's centre would see it (vpdr.data.dolly; needs
     #   object_crop)
     dolly_range: tuple[float, float] = (1.0, 2.0)  # the distance factor, log-uniform in [lo, hi]
+    first_sequences: int = 0  # batches before ``first_sequences_steps`` draw their pairs from the first
+    #   this many stores only (0 = all stores from the start): a curriculum of sequences
+    first_sequences_steps: int = 0  # the step from which every store is drawn
 
     def __post_init__(self):
         self.dolly_range = tuple(float(x) for x in self.dolly_range)
@@ -113,6 +116,9 @@ class DataConfig:
             raise ValueError(f"dolly_probability: expected [0, 1], got {self.dolly_probability}")
         if len(self.dolly_range) != 2 or not 1.0 <= self.dolly_range[0] <= self.dolly_range[1]:
             raise ValueError(f"dolly_range: expected [lo, hi] with 1 <= lo <= hi, got {list(self.dolly_range)}")
+        if self.first_sequences < 0 or self.first_sequences_steps < 0:
+            raise ValueError(f"first_sequences, first_sequences_steps: must be >= 0, got "
+                             f"{self.first_sequences}, {self.first_sequences_steps}")
         if self.dolly_probability > 0 and not self.object_crop:
             raise ValueError("dolly_probability > 0 needs object_crop: true (the farther view is made of the "
                              "object's crop)")
@@ -481,9 +487,12 @@ class PairBatches(torch.utils.data.Dataset):
         """The (store, t, t') triples of batch ``step`` (a pure function of seed and step)."""
         rng = np.random.default_rng([self.seed, int(step)])
         cfg = self.cfg
+        n_stores = len(self.stores)
+        if cfg.first_sequences and step < cfg.first_sequences_steps:
+            n_stores = min(n_stores, cfg.first_sequences)
         out = []
         for _ in range(cfg.batch_size):
-            si = int(rng.integers(len(self.stores)))
+            si = int(rng.integers(n_stores))
             n = self.n_frames[si]
             t = int(rng.integers(n))
             if cfg.max_frame_gap > 0:

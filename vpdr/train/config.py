@@ -52,6 +52,11 @@ class TrainConfig:
     #   ``restart_steps`` (median batch e_R^rel of their last quarter): whether stage 1 leaves its
     #   plateau depends on the seed (README "Restarts"); costs (restarts - 1) * restart_steps steps
     restart_steps: int = 0  # steps of each restart before the choice (needed when restarts > 1)
+    first_sequences: int = 0  # stage 1 trains on the first this many training sequences only until step
+    #   ``first_sequences_steps``, then on all (0 = all from the start): a frame that emerged across a
+    #   few videos is kept as the others come in (README "A curriculum of videos"); with restarts, set
+    #   first_sequences_steps >= restart_steps so that the choice is made on the first videos
+    first_sequences_steps: int = 0  # the step from which every training sequence is drawn
     grad_clip: float = 10.0  # clip the gradient norm (robustness to gross SfM errors; 0 = off)
     # --- loss weights (the paper: "set empirically to achieve convergence") ---
     w_R: float = 1.0  # rotation loss L_R (or l_R)
@@ -109,6 +114,9 @@ class TrainConfig:
                      "log_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"train.{name}: must be >= 1, got {getattr(self, name)!r}")
+        if self.first_sequences < 0 or not 0 <= self.first_sequences_steps <= self.steps:
+            raise ValueError(f"train.first_sequences (>= 0) and first_sequences_steps (in [0, train.steps = "
+                             f"{self.steps}]): got {self.first_sequences!r}, {self.first_sequences_steps!r}")
         if int(self.restarts) < 1:
             raise ValueError(f"train.restarts: must be >= 1, got {self.restarts!r}")
         if self.restarts > 1 and not 1 <= self.restart_steps < self.steps:

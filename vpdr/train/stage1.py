@@ -65,7 +65,8 @@ VIEW_FIELDS = ("object_crop", "crop_margin", "crop_scale_jitter", "crop_centre_j
 def data_config(model_cfg: ModelConfig, cfg: TrainConfig) -> DataConfig:
     """The pair loader's options for a network and a training config."""
     return DataConfig(model_cfg.height, model_cfg.width, cfg.batch_size, cfg.max_frame_gap, cfg.num_workers,
-                      cfg.cache_mb, **{k: getattr(cfg, k) for k in VIEW_FIELDS})
+                      cfg.cache_mb, first_sequences=cfg.first_sequences,
+                      first_sequences_steps=cfg.first_sequences_steps, **{k: getattr(cfg, k) for k in VIEW_FIELDS})
 
 
 def input_views(data_cfg: DataConfig) -> dict:

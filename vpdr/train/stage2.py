@@ -11,6 +11,7 @@ average category cloud (:func:`average_category_cloud`, the paper's initializati
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import logging
 import time
@@ -150,8 +151,9 @@ def train_stage2(stores, clouds, stage1_path, out_path, cfg: TrainConfig, seed: 
                           run_signature(stores=stores, clouds=clouds, stage1=file_digest(stage1_path),
                                         train=cfg, seed=seed, stage=2))
     torch.manual_seed(seed)
-    data = PairBatches(stores, data_config(model_cfg, cfg), seed=seed + 1, n_steps=cfg.steps_stage2,
-                       clouds=clouds)
+    # stage 1's curriculum of sequences is stage 1's: Phi_pcl trains on every sequence from the start
+    views = dataclasses.replace(data_config(model_cfg, cfg), first_sequences=0)
+    data = PairBatches(stores, views, seed=seed + 1, n_steps=cfg.steps_stage2, clouds=clouds)
 
     def fresh():
         M = model_cfg.n_support

@@ -1357,6 +1357,17 @@ $defs:
         type: integer
         description: steps of each restart before the choice (needed when restarts > 1)
         default: 0
+      first_sequences:
+        type: integer
+        description: 'stage 1 trains on the first this many training sequences only until step ``first_sequences_steps``,
+          then on all (0 = all from the start): a frame that emerged across a few videos is kept as the
+          others come in (README "A curriculum of videos"); with restarts, set first_sequences_steps >=
+          restart_steps so that the choice is made on the first videos'
+        default: 0
+      first_sequences_steps:
+        type: integer
+        description: the step from which every training sequence is drawn
+        default: 0
       grad_clip:
         type: number
         description: clip the gradient norm (robustness to gross SfM errors; 0 = off)

@@ -452,3 +452,30 @@ python_bench --workdir "$RUNS/car_seq60" --setting no_scene_cues_car_seq60 --met
 python_bench --workdir "$RUNS/car_res96" --setting no_scene_cues_car_res96 --methods vpdr vpnet_aligned
 .venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/car_res96" --categories car \
     --out "${OUT%generalization.csv}alignment_car_res96.csv"
+# 25. stage 1 on step 24's 60 videos: three more restart seeds (run seed 1), and a curriculum of videos
+#     (train.first_sequences: the first 30 videos until step 1000, then all 60; run seed 0, whose
+#     restarts are step 24's 30-video ones; and run seed 1); and the 30 videos with run seed 1. VpDR-Net
+#     rows only
+echo "train: {first_sequences: 30, first_sequences_steps: 1000}" > "$RUNS/first30.yaml"
+for run in seq60_seed1 first30 first30_seed1 res96_seed1; do
+    mkdir -p "$RUNS/car_$run/results" "$RUNS/car_$run/resources/synth/car"/{sequences,ground_truth}
+    cp -al "$RUNS/car_seq60/results/stores" "$RUNS/car_seq60/results/oracle_clouds" "$RUNS/car_$run/results/"
+    cp -al "$RUNS/car_seq60/resources/synth/car/testset" "$RUNS/car_$run/resources/synth/car/"
+    # the 30-video run sees videos seq000-033 only, so that its held-out and validation instances are
+    # step 24's 30-video ones (the bench holds out every rendered video it did not train on)
+    for d in "$RUNS/car_seq60/resources/synth/car/sequences"/seq0*; do
+        i=${d##*/seq0}; [ "$run" = res96_seed1 ] && [ "$((10#$i))" -ge 34 ] && continue
+        cp -al "$d" "$RUNS/car_$run/resources/synth/car/sequences/"
+        cp -al "$RUNS/car_seq60/resources/synth/car/ground_truth/seq0$i" "$RUNS/car_$run/resources/synth/car/ground_truth/"
+    done
+    case $run in
+        seq60_seed1) EXTRA=("$ROOT/$RUNS/seq60.yaml"); S=1 ;;
+        first30) EXTRA=("$ROOT/$RUNS/seq60.yaml" "$ROOT/$RUNS/first30.yaml"); S=0 ;;
+        first30_seed1) EXTRA=("$ROOT/$RUNS/seq60.yaml" "$ROOT/$RUNS/first30.yaml"); S=1 ;;
+        res96_seed1) EXTRA=(); S=1 ;;
+    esac
+    "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/full_oracle.yaml" "$ROOT/$RUNS/restarts3.yaml" \
+        "${EXTRA[@]}" --directory "$RUNS/car_$run" results/models/car/vpdr/stage1.pt --config seed=$S \
+        --rerun-triggers mtime --allowed-rules train_stage1
+    python_bench --workdir "$RUNS/car_$run" --setting "no_scene_cues_car_$run" --methods vpdr
+done

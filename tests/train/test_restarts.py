@@ -77,16 +77,20 @@ def test_restarts_need_restart_steps_within_the_schedule(restart_steps):
         TrainConfig(steps=24, restarts=2, restart_steps=restart_steps)
 
 
-@pytest.mark.parametrize("kw", [dict(first_sequences=-1), dict(first_sequences=2, first_sequences_steps=25)])
+@pytest.mark.parametrize("kw", [dict(first_sequences=-1), dict(first_sequences=2, first_sequences_steps=25),
+                                dict(first_sequences=2), dict(first_sequences_steps=12)])
 def test_first_sequences_curriculum_must_lie_within_the_schedule(kw):
     with pytest.raises(ValueError, match="train.first_sequences"):
         TrainConfig(steps=24, **kw)
 
 
-def test_first_sequences_reach_stage_1s_loader():
-    """train.first_sequences reaches stage 1's pair loader."""
+def test_first_sequences_reach_stage_1s_loader_only():
+    """train.first_sequences reaches stage 1's pair loader, not stage 2's."""
     from vpdr.models import ModelConfig
     from vpdr.train.stage1 import data_config
 
-    views = data_config(ModelConfig(), TrainConfig(steps=24, first_sequences=2, first_sequences_steps=12))
+    cfg = TrainConfig(steps=24, first_sequences=2, first_sequences_steps=12)
+    views = data_config(ModelConfig(), cfg)
     assert (views.first_sequences, views.first_sequences_steps) == (2, 12)
+    views = data_config(ModelConfig(), cfg, curriculum=False)
+    assert (views.first_sequences, views.first_sequences_steps) == (0, 0)

@@ -114,9 +114,11 @@ class TrainConfig:
                      "log_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"train.{name}: must be >= 1, got {getattr(self, name)!r}")
-        if self.first_sequences < 0 or not 0 <= self.first_sequences_steps <= self.steps:
+        if self.first_sequences < 0 or not 0 <= self.first_sequences_steps <= self.steps \
+                or (self.first_sequences > 0) != (self.first_sequences_steps > 0):
             raise ValueError(f"train.first_sequences (>= 0) and first_sequences_steps (in [0, train.steps = "
-                             f"{self.steps}]): got {self.first_sequences!r}, {self.first_sequences_steps!r}")
+                             f"{self.steps}]; both 0 or both > 0): got {self.first_sequences!r}, "
+                             f"{self.first_sequences_steps!r}")
         if int(self.restarts) < 1:
             raise ValueError(f"train.restarts: must be >= 1, got {self.restarts!r}")
         if self.restarts > 1 and not 1 <= self.restart_steps < self.steps:

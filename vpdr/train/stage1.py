@@ -62,11 +62,13 @@ VIEW_FIELDS = ("object_crop", "crop_margin", "crop_scale_jitter", "crop_centre_j
 """TrainConfig fields that are DataConfig's (how training frames become views), same names."""
 
 
-def data_config(model_cfg: ModelConfig, cfg: TrainConfig) -> DataConfig:
-    """The pair loader's options for a network and a training config."""
+def data_config(model_cfg: ModelConfig, cfg: TrainConfig, curriculum: bool = True) -> DataConfig:
+    """The pair loader's options for a network and a training config; ``curriculum``: with stage 1's
+    curriculum of sequences (``train.first_sequences``), else every sequence from the first step."""
+    first = dict(first_sequences=cfg.first_sequences, first_sequences_steps=cfg.first_sequences_steps) \
+        if curriculum else {}
     return DataConfig(model_cfg.height, model_cfg.width, cfg.batch_size, cfg.max_frame_gap, cfg.num_workers,
-                      cfg.cache_mb, first_sequences=cfg.first_sequences,
-                      first_sequences_steps=cfg.first_sequences_steps, **{k: getattr(cfg, k) for k in VIEW_FIELDS})
+                      cfg.cache_mb, **first, **{k: getattr(cfg, k) for k in VIEW_FIELDS})
 
 
 def input_views(data_cfg: DataConfig) -> dict:

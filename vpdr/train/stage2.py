@@ -11,7 +11,6 @@ average category cloud (:func:`average_category_cloud`, the paper's initializati
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import logging
 import time
@@ -152,8 +151,8 @@ def train_stage2(stores, clouds, stage1_path, out_path, cfg: TrainConfig, seed: 
                                         train=cfg, seed=seed, stage=2))
     torch.manual_seed(seed)
     # stage 1's curriculum of sequences is stage 1's: Phi_pcl trains on every sequence from the start
-    views = dataclasses.replace(data_config(model_cfg, cfg), first_sequences=0)
-    data = PairBatches(stores, views, seed=seed + 1, n_steps=cfg.steps_stage2, clouds=clouds)
+    data = PairBatches(stores, data_config(model_cfg, cfg, curriculum=False), seed=seed + 1,
+                       n_steps=cfg.steps_stage2, clouds=clouds)
 
     def fresh():
         M = model_cfg.n_support

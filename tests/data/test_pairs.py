@@ -9,8 +9,8 @@ from vpdr.data import DataConfig, PairBatches, list_usable_stores
 from vpdr.io import SequenceData, open_store, write_store
 
 
-def make_store(path, rng, N=7, H=24, W=32, units="metres"):
-    R = np.tile(np.eye(3), (N, 1, 1))
+def make_store(path, rng, N=7, H=24, W=32, units="metres", R=None):
+    R = np.tile(np.eye(3), (N, 1, 1)) if R is None else R
     T = np.zeros((N, 3))
     T[:, 0] = np.arange(N)  # frame index readable from T
     write_store(path, SequenceData(
@@ -61,6 +61,33 @@ def test_first_sequences_curriculum_draws_from_the_first_stores_then_all(tmp_pat
     assert late == set(range(5))
     with pytest.raises(ValueError, match="first_sequences"):
         DataConfig(**base, first_sequences=-1).validate()
+
+
+def test_far_pairs_draw_views_far_apart_and_leave_the_other_pairs(tmp_path, rng):
+    """With far_pairs p, about a share p of the pairs are redrawn among the frames at least far_pair_deg
+    from t (by the store's own rotations); the rest, and every pair of a loader without it, are the
+    plain draws."""
+    from scipy.spatial.transform import Rotation
+
+    walk = Rotation.from_euler("z", np.arange(30)[:, None] * 12.0, degrees=True).as_matrix()  # a walk-around
+    path = make_store(tmp_path / "s.zarr", rng, N=30, H=8, W=8, R=walk)
+    base = dict(height=4, width=4, batch_size=200)
+    plain = PairBatches([path], DataConfig(**base), seed=2, n_steps=1)
+    far = PairBatches([path], DataConfig(**base, far_pairs=0.5, far_pair_deg=120.0), seed=2, n_steps=1)
+    angle = plain.relative_angles(0)
+    assert np.isclose(angle[0, 15], 180.0) and np.isclose(angle[3, 1], 24.0) and np.allclose(angle, angle.T)
+    a_plain = np.array([angle[t, u] for _, t, u in plain.draw_pairs(0)])
+    a_far = np.array([angle[t, u] for _, t, u in far.draw_pairs(0)])
+    # 11 of the other 29 frames are >= 120 deg away: a share 0.38 of plain draws, 0.5 + 0.5 * 0.38 with p 0.5
+    assert 0.28 < np.mean(a_plain >= 120) < 0.48 and 0.6 < np.mean(a_far >= 120) < 0.8
+    kept = a_far < 120
+    assert [p[:2] for p in far.draw_pairs(0)] == [p[:2] for p in plain.draw_pairs(0)]
+    assert np.array_equal(a_far[kept & (a_plain < 120)], a_plain[kept & (a_plain < 120)])
+    assert PairBatches([path], DataConfig(**base, far_pair_deg=120.0), seed=2, n_steps=1).draw_pairs(0) \
+        == plain.draw_pairs(0)
+    for bad in (dict(far_pairs=1.5), dict(far_pair_deg=200.0)):
+        with pytest.raises(ValueError, match="far_pair"):
+            DataConfig(**base, **bad).validate()
 
 
 def test_quality_gate_filters_stores(tmp_path, rng):

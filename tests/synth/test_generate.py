@@ -11,7 +11,7 @@ import pytest
 
 from vpdr.geometry import depth_to_points, invert_pose, transform_points
 from vpdr.io import sequence as seqio
-from vpdr.synth import generate_sequence
+from vpdr.synth import SynthConfig, generate_sequence
 from vpdr.synth.generate import make_instance_for
 
 CATS = ("car", "chair")
@@ -127,6 +127,25 @@ def test_instances_differ_in_shape():
             np.percentile(sc.compute_distance(o3d.core.Tensor(pa.astype(np.float32))).numpy(), 90)
             > 0.01 * a.size
         )
+
+
+def test_shape_ranges_override_one_parameter_and_keep_the_others():
+    """synth.shape_ranges moves an overridden parameter into its range; every other draw is the same
+    instance's; a name the category lacks or a reversed range is refused by name."""
+    plain = make_instance_for("car", "train", 4, 0)
+    moved = make_instance_for("car", "train", 4, 0, {"cabin_offset": [-0.18, -0.10]})
+    assert -0.18 <= moved.params["cabin_offset"] <= -0.10
+    assert {k: v for k, v in moved.params.items() if k != "cabin_offset"} \
+        == {k: v for k, v in plain.params.items() if k != "cabin_offset"}
+    cabin = lambda inst: np.concatenate([p.vertices for p in inst.parts if p.label == "cabin"])  # noqa: E731
+    # the cabin sits rearwards of the body's middle (x forward, the instance centred on its box)
+    assert cabin(moved)[:, 0].mean() < -0.05 * moved.params["length"]
+    with pytest.raises(ValueError, match=r"synth\.shape_ranges\.seat_width: not a car parameter"):
+        make_instance_for("car", "train", 0, 0, {"seat_width": [0.4, 0.5]})
+    with pytest.raises(ValueError, match=r"synth\.shape_ranges\.nose_drop: expected \[low, high\]"):
+        make_instance_for("car", "train", 0, 0, {"nose_drop": [0.2, 0.1]})
+    with pytest.raises(ValueError, match=r"synth\.shape_ranges: expected a mapping"):
+        SynthConfig(shape_ranges=[0.1, 0.2])
 
 
 def test_canonical_frame_front_is_plus_x():

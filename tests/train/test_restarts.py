@@ -84,13 +84,14 @@ def test_first_sequences_curriculum_must_lie_within_the_schedule(kw):
         TrainConfig(steps=24, **kw)
 
 
-def test_first_sequences_reach_stage_1s_loader_only():
-    """train.first_sequences reaches stage 1's pair loader, not stage 2's."""
+def test_first_sequences_and_far_pairs_reach_stage_1s_loader_only():
+    """train.first_sequences and train.far_pairs reach stage 1's pair loader, not stage 2's."""
     from vpdr.models import ModelConfig
     from vpdr.train.stage1 import data_config
 
-    cfg = TrainConfig(steps=24, first_sequences=2, first_sequences_steps=12)
+    cfg = TrainConfig(steps=24, first_sequences=2, first_sequences_steps=12, far_pairs=0.5, far_pair_deg=150.0)
     views = data_config(ModelConfig(), cfg)
     assert (views.first_sequences, views.first_sequences_steps) == (2, 12)
+    assert (views.far_pairs, views.far_pair_deg) == (0.5, 150.0)
     views = data_config(ModelConfig(), cfg, curriculum=False)
-    assert (views.first_sequences, views.first_sequences_steps) == (0, 0)
+    assert (views.first_sequences, views.first_sequences_steps, views.far_pairs) == (0, 0, 0.0)

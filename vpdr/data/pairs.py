@@ -88,6 +88,10 @@ class DataConfig:
     first_sequences: int = 0  # batches before ``first_sequences_steps`` draw their pairs from the first
     #   this many stores only (0 = all stores from the start): a curriculum of sequences
     first_sequences_steps: int = 0  # the step from which every store is drawn
+    far_pairs: float = 0.0  # share of pairs whose t' is drawn among the frames at least ``far_pair_deg``
+    #   from t (the store's own relative rotation), else anywhere: views half a turn apart are the
+    #   pairs that tell a car's front from its back (README "Why stage 1's plateau")
+    far_pair_deg: float = 120.0
 
     def __post_init__(self):
         self.dolly_range = tuple(float(x) for x in self.dolly_range)
@@ -119,6 +123,9 @@ class DataConfig:
         if self.first_sequences < 0 or self.first_sequences_steps < 0:
             raise ValueError(f"first_sequences, first_sequences_steps: must be >= 0, got "
                              f"{self.first_sequences}, {self.first_sequences_steps}")
+        if not 0 <= self.far_pairs <= 1 or not 0 <= self.far_pair_deg <= 180:
+            raise ValueError(f"far_pairs: expected [0, 1], far_pair_deg [0, 180], got {self.far_pairs}, "
+                             f"{self.far_pair_deg}")
         if self.dolly_probability > 0 and not self.object_crop:
             raise ValueError("dolly_probability > 0 needs object_crop: true (the farther view is made of the "
                              "object's crop)")
@@ -251,6 +258,7 @@ class PairBatches(torch.utils.data.Dataset):
         self._objects: OrderedDict = OrderedDict()  # store index -> (boxes, ObjectCloud, centre), bounded alike
         self._cache: OrderedDict = OrderedDict()
         self._cache_bytes = 0
+        self._angles: dict = {}  # store index -> (N, N) relative angles (deg), for far_pairs
         # Frame counts and scale flags are read once (tiny); frames are read per batch.
         self.n_frames = []
         self.metric = []
@@ -486,6 +494,7 @@ class PairBatches(torch.utils.data.Dataset):
     def draw_pairs(self, step: int) -> list[tuple[int, int, int]]:
         """The (store, t, t') triples of batch ``step`` (a pure function of seed and step)."""
         rng = np.random.default_rng([self.seed, int(step)])
+        far_rng = np.random.default_rng([self.seed, int(step), 1])
         cfg = self.cfg
         n_stores = len(self.stores)
         if cfg.first_sequences and step < cfg.first_sequences_steps:
@@ -502,8 +511,23 @@ class PairBatches(torch.utils.data.Dataset):
             else:
                 u = int(rng.integers(n - 1))
                 u = u + 1 if u >= t else u
+            # a stream of its own: the stores, t and the other pairs stay those of the plain draws
+            if cfg.far_pairs > 0 and far_rng.random() < cfg.far_pairs:
+                far = np.flatnonzero(self.relative_angles(si)[t] >= cfg.far_pair_deg)
+                if len(far):
+                    u = int(far[far_rng.integers(len(far))])
             out.append((si, t, u))
         return out
+
+    def relative_angles(self, i: int) -> np.ndarray:
+        """(N, N) angle (deg) of the relative rotation R_u R_t^T between store ``i``'s frames (its own
+        poses), computed once per store."""
+        if i not in self._angles:
+            R = self.cameras(i)["R"].astype(np.float64)
+            rel = np.einsum("uij,tkj->utik", R, R)  # R_u R_t^T
+            cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
+            self._angles[i] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+        return self._angles[i]
 
     def __getitem__(self, step: int) -> dict:
         items = []

@@ -32,7 +32,10 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
         if typing.get_origin(hint) in (typing.Union, types.UnionType):  # "X | None": the option gives an X
             hint = next(a for a in typing.get_args(hint) if a is not type(None))
         opt = "--" + f.name.replace("_", "-")
-        if typing.get_origin(hint) is tuple:
+        if hint is dict or typing.get_origin(hint) is dict:
+            g.add_argument(opt, dest=f.name, type=json.loads, default=None, metavar="JSON",
+                           help=f"a JSON object, default {f.default}")
+        elif typing.get_origin(hint) is tuple:
             args = typing.get_args(hint)
             g.add_argument(
                 opt,

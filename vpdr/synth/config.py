@@ -60,6 +60,10 @@ class SynthConfig:
     #   and blobs are marks unique to an instance, which let each video keep a frame of its own
     #   (README, the learning bench)
 
+    shape_ranges: dict | None = None  # {parameter: [low, high]} in place of the category's shape ranges
+    #   (vpdr.synth.shapes.CAR_PARAMS / CHAIR_PARAMS; e.g. {cabin_offset: [-0.15, -0.08]} for cars
+    #   whose cabin always sits rearwards); the other parameters keep their draws
+
     # --- depth sensor (written to depth/*.png; the GT folder keeps the clean depth) -----------
     depth_noise: tuple[float, float, float] = (0.0012, 0.0019, 0.4)  # (a, b, z0): std = a + b (z - z0)^2
     #   metres, Kinect-v1 axial noise (Nguyen et al., 3DIMPVT 2012)
@@ -98,6 +102,9 @@ class SynthConfig:
         """Raise ``ValueError`` naming the first field whose value is out of range."""
         if self.capture not in CAPTURES:
             raise ValueError(f"synth.capture: expected one of {CAPTURES}, got {self.capture!r}")
+        if self.shape_ranges is not None and not isinstance(self.shape_ranges, dict):
+            raise ValueError(f"synth.shape_ranges: expected a mapping {{parameter: [low, high]}} or null, "
+                             f"got {self.shape_ranges!r}")
         for name in (
             "height",
             "width",

@@ -53,10 +53,11 @@ def make_rng(seed: int, category: str, split: str, index: int, stream: str) -> n
     return np.random.default_rng(np.random.SeedSequence(key))
 
 
-def make_instance_for(category: str, split: str, index: int, seed: int) -> Instance:
-    """The ``index``-th instance of ``category`` in ``split`` (``train`` or ``test``)."""
+def make_instance_for(category: str, split: str, index: int, seed: int, shape_ranges: dict | None = None) -> Instance:
+    """The ``index``-th instance of ``category`` in ``split`` (``train`` or ``test``); ``shape_ranges``:
+    ``synth.shape_ranges`` (:func:`vpdr.synth.shapes.shape_ranges`)."""
     check_category(category)
-    return make_instance(category, make_rng(seed, category, split, index, "shape"))
+    return make_instance(category, make_rng(seed, category, split, index, "shape"), shape_ranges)
 
 
 def intrinsics_from_fov(width: int, height: int, fov_deg: float) -> np.ndarray:
@@ -158,7 +159,7 @@ def generate_sequence(category: str, index: int, seq_dir, gt_dir, cfg: SynthConf
     """
     check_category(category)
     cfg.validate()
-    inst = make_instance_for(category, "train", index, seed)
+    inst = make_instance_for(category, "train", index, seed, cfg.shape_ranges)
     capture = walkaround if cfg.capture == "walkaround" else turntable
     path = capture(make_rng(seed, category, "train", index, "path"), cfg, inst.centre, inst.size)
     moving = cfg.capture == "turntable"  # the object moves, the camera stays

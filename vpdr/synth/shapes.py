@@ -201,15 +201,31 @@ CHAIR_PARAMS = {
 CHAIR_ARMS_PROB = 0.35
 
 
-def sample_params(category: str, rng: np.random.Generator) -> dict:
-    """Draw one instance's shape parameters (see CAR_PARAMS / CHAIR_PARAMS for ranges and units)."""
-    if category == "car":
-        return {k: float(rng.uniform(*r)) for k, r in CAR_PARAMS.items()}
+def shape_ranges(category: str, overrides: dict | None = None) -> dict:
+    """The category's parameter ranges (CAR_PARAMS / CHAIR_PARAMS) with ``overrides`` ({name: (low,
+    high)}, ``synth.shape_ranges``) put in; a name the category does not have is refused by name."""
+    if category not in ("car", "chair"):
+        raise ValueError(f"category: expected one of {CATEGORIES}, got {category!r}")
+    ranges = dict(CAR_PARAMS if category == "car" else CHAIR_PARAMS)
+    for k, r in (overrides or {}).items():
+        if k not in ranges:
+            raise ValueError(f"synth.shape_ranges.{k}: not a {category} parameter (known: {', '.join(ranges)})")
+        lo, hi = (float(x) for x in r)
+        if not lo <= hi:
+            raise ValueError(f"synth.shape_ranges.{k}: expected [low, high] with low <= high, got {list(r)}")
+        ranges[k] = (lo, hi)
+    return ranges
+
+
+def sample_params(category: str, rng: np.random.Generator, overrides: dict | None = None) -> dict:
+    """Draw one instance's shape parameters (see CAR_PARAMS / CHAIR_PARAMS for ranges and units;
+    ``overrides``: :func:`shape_ranges`'). The draws are the same with or without overrides, so an
+    instance keeps every parameter that was not overridden."""
+    ranges = shape_ranges(category, overrides)
+    p = {k: float(rng.uniform(*r)) for k, r in ranges.items()}
     if category == "chair":
-        p = {k: float(rng.uniform(*r)) for k, r in CHAIR_PARAMS.items()}
         p["has_arms"] = bool(rng.random() < CHAIR_ARMS_PROB)
-        return p
-    raise ValueError(f"category: expected one of {CATEGORIES}, got {category!r}")
+    return p
 
 
 def build_car(p: dict) -> list[Part]:
@@ -308,9 +324,10 @@ def build_chair(p: dict) -> list[Part]:
     return parts
 
 
-def make_instance(category: str, rng: np.random.Generator) -> Instance:
-    """Draw a random instance of ``category`` and centre it on its base centre."""
-    params = sample_params(category, rng)
+def make_instance(category: str, rng: np.random.Generator, overrides: dict | None = None) -> Instance:
+    """Draw a random instance of ``category`` (``overrides``: see :func:`shape_ranges`) and centre it
+    on its base centre."""
+    params = sample_params(category, rng, overrides)
     parts = build_car(params) if category == "car" else build_chair(params)
     allv = np.concatenate([pt.vertices for pt in parts])
     lo, hi = allv.min(0), allv.max(0)

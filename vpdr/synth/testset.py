@@ -133,13 +133,13 @@ def generate_testset(category: str, out_dir, cfg: SynthConfig, seed: int, n_imag
     if validation_instances is not None:
         if not validation_instances:
             raise ValueError("validation_instances: expected at least one sequence index")
-        instances = [make_instance_for(category, "train", int(i), seed) for i in validation_instances]
+        instances = [make_instance_for(category, "train", int(i), seed, cfg.shape_ranges) for i in validation_instances]
         ids = [f"val{int(i):03d}" for i in validation_instances]
         splits = [("train", int(i)) for i in validation_instances]
         view_split = "validation_view"
     else:
         n_inst = min(cfg.test_instances, max(n_images, 1))
-        instances = [make_instance_for(category, "test", i, seed) for i in range(n_inst)]
+        instances = [make_instance_for(category, "test", i, seed, cfg.shape_ranges) for i in range(n_inst)]
         ids = [f"test{i:03d}" for i in range(n_inst)]
         splits = [("test", i) for i in range(n_inst)]
         view_split = "test_view"

@@ -57,6 +57,10 @@ class TrainConfig:
     #   few videos is kept as the others come in (README "A curriculum of videos"); with restarts, set
     #   first_sequences_steps >= restart_steps so that the choice is made on the first videos
     first_sequences_steps: int = 0  # the step from which every training sequence is drawn
+    far_pairs: float = 0.0  # share of stage 1's pairs drawn at least ``far_pair_deg`` apart (the
+    #   sequence's own relative rotation), the rest anywhere: views half a turn apart are what tells
+    #   the front of a car from its back (README "Why stage 1's plateau"; 0 = off)
+    far_pair_deg: float = 120.0
     grad_clip: float = 10.0  # clip the gradient norm (robustness to gross SfM errors; 0 = off)
     # --- loss weights (the paper: "set empirically to achieve convergence") ---
     w_R: float = 1.0  # rotation loss L_R (or l_R)

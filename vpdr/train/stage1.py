@@ -64,9 +64,10 @@ VIEW_FIELDS = ("object_crop", "crop_margin", "crop_scale_jitter", "crop_centre_j
 
 def data_config(model_cfg: ModelConfig, cfg: TrainConfig, curriculum: bool = True) -> DataConfig:
     """The pair loader's options for a network and a training config; ``curriculum``: with stage 1's
-    curriculum of sequences (``train.first_sequences``), else every sequence from the first step."""
-    first = dict(first_sequences=cfg.first_sequences, first_sequences_steps=cfg.first_sequences_steps) \
-        if curriculum else {}
+    choice of pairs (the curriculum of sequences ``train.first_sequences``, ``train.far_pairs``), else
+    every sequence from the first step and pairs drawn anywhere (stage 2)."""
+    first = dict(first_sequences=cfg.first_sequences, first_sequences_steps=cfg.first_sequences_steps,
+                 far_pairs=cfg.far_pairs, far_pair_deg=cfg.far_pair_deg) if curriculum else {}
     return DataConfig(model_cfg.height, model_cfg.width, cfg.batch_size, cfg.max_frame_gap, cfg.num_workers,
                       cfg.cache_mb, **first, **{k: getattr(cfg, k) for k in VIEW_FIELDS})
 

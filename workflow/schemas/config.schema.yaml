@@ -310,6 +310,14 @@ $defs:
           body one colour with speckles: the large patches and blobs are marks unique to an instance,
           which let each video keep a frame of its own (README, the learning bench)'
         default: null
+      shape_ranges:
+        type:
+        - object
+        - 'null'
+        description: '{parameter: [low, high]} in place of the category''s shape ranges (vpdr.synth.shapes.CAR_PARAMS
+          / CHAIR_PARAMS; e.g. {cabin_offset: [-0.15, -0.08]} for cars whose cabin always sits rearwards);
+          the other parameters keep their draws'
+        default: null
       depth_noise:
         type: array
         description: '(a, b, z0): std = a + b (z - z0)^2 metres, Kinect-v1 axial noise (Nguyen et al.,
@@ -1368,6 +1376,16 @@ $defs:
         type: integer
         description: the step from which every training sequence is drawn
         default: 0
+      far_pairs:
+        type: number
+        description: 'share of stage 1''s pairs drawn at least ``far_pair_deg`` apart (the sequence''s
+          own relative rotation), the rest anywhere: views half a turn apart are what tells the front
+          of a car from its back (README "Why stage 1''s plateau"; 0 = off)'
+        default: 0.0
+      far_pair_deg:
+        type: number
+        description: far pair deg
+        default: 120.0
       grad_clip:
         type: number
         description: clip the gradient norm (robustness to gross SfM errors; 0 = off)

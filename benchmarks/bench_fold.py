@@ -19,11 +19,18 @@ Per checkpoint, over every pair of up to ``--frames`` evenly spaced frames of ea
 
 - ``pred_rel_<a>_<b>``: the median predicted relative angle of the pairs whose true relative angle is
   in [a, b) deg. A network that fits follows the truth; a folded one turns down in the last bin;
-- ``sweep_ratio_median``: per video, how far the predicted viewing directions turn about their own
-  axis (the normal of their least-squares plane) over the walk-around, over how far the true ones
-  turn (1: once round with the camera; ~0: a fold; ~2: twice round); ``videos_single``,
-  ``videos_folded``, ``videos_double``: the share of videos with that ratio in [0.6, 1.4], below 0.6
-  and above 1.4.
+- ``videos_once``, ``videos_twice``, ``videos_none``: the share of videos whose answers go round
+  once per turn of the camera, twice, or not at all (a fold, or one answer for every view): per
+  video, the azimuths of the predicted and the true viewing directions (each about the normal of
+  their own least-squares plane) and the winding d in {0, 1, 2} that best maps one onto the other
+  (:func:`vpdr.train.monitor.winding`; stage 1 logs it for its training videos).
+
+And how front / back symmetric the run's category is: ``half_turn_chamfer``, the median over its
+single-image test instances of the symmetric Chamfer distance (mean nearest-neighbour distance both
+ways, over the cloud's box diagonal) between an instance's ground-truth cloud and the same cloud
+turned half a turn about the vertical through its box centre; ``mirror_chamfer``, the same for its
+left / right mirror image, which the generator's bodies have exactly: the floor that point sampling
+alone gives.
 """
 
 from __future__ import annotations
@@ -34,38 +41,51 @@ from pathlib import Path
 import numpy as np
 import torch
 from _bench import cpu_name, other_settings, write_csv
+from scipy.spatial import cKDTree
 
 from vpdr.data import PairBatches
 from vpdr.geometry import geodesic_angle
+from vpdr.reconstruct.fuse import read_ply
 from vpdr.train import TrainConfig
 from vpdr.train.checkpoint import load_model
-from vpdr.train.monitor import predict_store_poses
+from vpdr.train.monitor import predict_store_poses, winding
 from vpdr.train.stage1 import data_config
 
 BINS = (0, 30, 60, 90, 120, 150, 180)
-SINGLE = (0.6, 1.4)
-
-
-def sweep(axes: np.ndarray) -> float:
-    """Signed turn (radians) of (N, 3) unit viewing directions, in frame order, about the normal of
-    their least-squares plane (the axis a walk-around turns about; its sign is arbitrary)."""
-    c = axes - axes.mean(0)
-    _, _, vt = np.linalg.svd(c, full_matrices=False)
-    az = np.unwrap(np.arctan2(c @ vt[1], c @ vt[0]))
-    return float(az[-1] - az[0])
 
 
 def video_fold(R: np.ndarray, R_hat: np.ndarray) -> dict:
     """One video's true (N, 3, 3) and predicted (N, 3, 3) world-to-camera rotations, in frame order ->
-    ``true`` / ``pred`` relative angles (deg) of its pairs i < j, and the sweep ratio."""
+    ``true`` / ``pred`` relative angles (deg) of its pairs i < j, and the ``winding`` of its answers."""
     i, j = np.triu_indices(len(R), k=1)
     rel = lambda Q: Q[j] @ np.swapaxes(Q[i], -1, -2)  # noqa: E731  (R_j R_i^T)
     eye = np.broadcast_to(np.eye(3), (len(i), 3, 3))
     true = np.degrees(geodesic_angle(rel(R), eye))
     pred = np.degrees(geodesic_angle(rel(R_hat), eye))
-    # a camera's viewing direction in the world (or the network's object frame) is R^T e_z = R[2]
-    ratio = abs(sweep(R_hat[:, 2])) / max(abs(sweep(R[:, 2])), 1e-9)
-    return {"true": true, "pred": pred, "ratio": ratio}
+    d, r = winding(R, R_hat)
+    return {"true": true, "pred": pred, "winding": d, "concentration": r}
+
+
+def chamfer(a: np.ndarray, b: np.ndarray) -> float:
+    """Symmetric Chamfer distance of two (N, 3) clouds: the mean of both ways' mean NN distances."""
+    return 0.5 * (cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
+
+
+def category_symmetry(instances: Path) -> dict:
+    """``half_turn_chamfer`` / ``mirror_chamfer`` (fractions of the box diagonal; medians) over the
+    ``<instance>/points.ply`` clouds (canonical frame: x forward, z up) under ``instances``."""
+    half, mirror = [], []
+    for f in sorted(instances.glob("*/points.ply")):
+        P = read_ply(f)
+        lo, hi = P.min(0), P.max(0)
+        Q = P - (lo + hi) / 2
+        size = float(np.linalg.norm(hi - lo))
+        half.append(chamfer(Q, Q * [-1.0, -1.0, 1.0]) / size)
+        mirror.append(chamfer(Q, Q * [1.0, -1.0, 1.0]) / size)
+    if not half:
+        return {"half_turn_chamfer": float("nan"), "mirror_chamfer": float("nan"), "n_instances": 0}
+    return {"half_turn_chamfer": float(np.median(half)), "mirror_chamfer": float(np.median(mirror)),
+            "n_instances": len(half)}
 
 
 def fold_row(checkpoint: Path, workdir: Path, stores_kind: str, frames: int) -> dict:
@@ -83,25 +103,31 @@ def fold_row(checkpoint: Path, workdir: Path, stores_kind: str, frames: int) -> 
     data = PairBatches(stores, data_config(model.config, TrainConfig(
         object_crop=bool(views.get("object_crop", False)), crop_margin=float(views.get("crop_margin", 1.1)))),
         seed=0, n_steps=1, clouds=clouds if views.get("object_crop") else None)
-    true, pred, ratios = [], [], []
+    true, pred, wind = [], [], []
     for k, s in enumerate(stores):
         inputs = (lambda f, k=k: data.frame_input(k, f)["image"]) if views.get("object_crop") else None
         p = predict_store_poses(model, s, frames, inputs=inputs)
         v = video_fold(p["R"], p["R_hat"])
         true.append(v["true"])
         pred.append(v["pred"])
-        ratios.append(v["ratio"])
-    true, pred, ratios = np.concatenate(true), np.concatenate(pred), np.array(ratios)
+        wind.append(v["winding"])
+    true, pred, wind = np.concatenate(true), np.concatenate(pred), np.array(wind)
     row = {"n_videos": len(stores)}
     for a, b in zip(BINS[:-1], BINS[1:], strict=True):
         m = (true >= a) & ((true < b) if b < 180 else (true <= b))
         row[f"pred_rel_{a}_{b}"] = float(np.median(pred[m])) if m.any() else float("nan")
-    row.update(sweep_ratio_median=float(np.median(ratios)),
-               videos_single=float(np.mean((ratios >= SINGLE[0]) & (ratios <= SINGLE[1]))),
-               videos_folded=float(np.mean(ratios < SINGLE[0])), videos_double=float(np.mean(ratios > SINGLE[1])),
+    row.update(videos_once=float(np.mean(wind == 1)), videos_twice=float(np.mean(wind == 2)),
+               videos_none=float(np.mean(wind == 0)),
                train_e_R_rel=float(np.median(list(ck["train_e_R_rel_deg"].values())))
                if ck.get("train_e_R_rel_deg") else float("nan"), seed=ck.get("seed"))
     return row
+
+
+def fold_category(checkpoint: Path) -> str:
+    """The category of a checkpoint's training videos (``<category>/<sequence>`` names)."""
+    from vpdr.train.checkpoint import load_checkpoint
+
+    return load_checkpoint(checkpoint)["sequences"][0].split("/", 1)[0]
 
 
 def main(argv=None) -> None:
@@ -115,7 +141,10 @@ def main(argv=None) -> None:
     ap.add_argument("--append", action="store_true", help="replace only this --setting's row of --out")
     a = ap.parse_args(argv)
     torch.manual_seed(0)
-    row = {"setting": a.setting, **fold_row(a.checkpoint, a.workdir, a.stores, a.frames), "cpu": cpu_name()}
+    category = fold_category(a.checkpoint)
+    row = {"setting": a.setting, "category": category, **fold_row(a.checkpoint, a.workdir, a.stores, a.frames),
+           **category_symmetry(a.workdir / "resources" / "synth" / category / "testset" / "instances"),
+           "cpu": cpu_name()}
     print(row, flush=True)
     write_csv(a.out, (other_settings(a.out, a.setting) if a.append else []) + [row])
 

@@ -27,6 +27,7 @@ def test_training_drives_relative_rotation_error_below_10_degrees(trained):
     assert np.median(e) < 10.0, f"median e_R^rel {np.median(e):.1f} deg"
     # the checkpoint's own record of the same number
     assert ck["train_e_R_rel_deg"]["car/seq000"] == pytest.approx(float(np.median(e)), abs=1e-6)
+    assert ck["train_winding"] == {"car/seq000": 1}  # its answers go round once with the camera
 
 
 def _depth_nll_on_store(model, store, lam) -> tuple[float, float]:

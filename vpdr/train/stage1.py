@@ -33,6 +33,7 @@ from vpdr.data import DataConfig, PairBatches
 from vpdr.geometry import scale_intrinsics
 from vpdr.io import open_store
 from vpdr.losses import ScaleTracker, depth_nll, viewpoint_loss
+from vpdr.metrics.pose import relative_pose_errors
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train.checkpoint import save_checkpoint
 from vpdr.train.config import TrainConfig
@@ -46,7 +47,7 @@ from vpdr.train.loop import (
     train_mode,
     trunk_param_groups,
 )
-from vpdr.train.monitor import relative_rotation_errors
+from vpdr.train.monitor import predict_store_poses, winding
 
 log = logging.getLogger(__name__)
 
@@ -290,16 +291,28 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
     def views_of(i):  # the frames as trained on: centred object crops when cropping
         return (lambda f: data.frame_input(i, f)["image"]) if views.object_crop else None
 
-    e_R = {n: float(np.median(relative_rotation_errors(model, s, cfg.monitor_frames, views_of(i))))
-           for i, (n, s) in enumerate(zip(names, stores, strict=True))} if cfg.monitor_frames else {}
+    e_R, turns = {}, {}
+    for i, (n, s) in enumerate(zip(names, stores, strict=True)):
+        if not cfg.monitor_frames:
+            break
+        p = predict_store_poses(model, s, cfg.monitor_frames, inputs=views_of(i))
+        e_R[n] = float(np.median(relative_pose_errors(p["R"], p["T"], p["R_hat"], p["T_hat"])[0]))
+        turns[n] = winding(p["R"], p["R_hat"])[0]
     if e_R:
         log.info("stage 1: median e_R^rel on the training sequences %s",
                  {k: round(v, 1) for k, v in e_R.items()})
+        off = sorted(n for n, d in turns.items() if d != 1)
+        if 3 * len(off) > len(turns):
+            # the plateau of a category whose front and back look alike (README "Why stage 1's plateau")
+            log.warning("stage 1: the answers of %d of %d training videos do not go round once per walk-around "
+                        "(twice: %d, not at all: %d; e.g. %s): stage 1 has not fitted its videos; train.restarts "
+                        "starts other seeds", len(off), len(turns), sum(d == 2 for d in turns.values()),
+                        sum(d == 0 for d in turns.values()), ", ".join(off[:3]))
     save_checkpoint(out_path, model, model_cfg, last, {
         "stage": 1, "scale": scale.state_dict(), "sequences": names,
         "metric": [bool(m) for m in data.metric], "input": input_views(views),
         "K_train": training_intrinsics(stores, model_cfg.height, model_cfg.width, data),
-        "train_e_R_rel_deg": e_R, "seconds": time.perf_counter() - t0, "seed": seed,
+        "train_e_R_rel_deg": e_R, "train_winding": turns, "seconds": time.perf_counter() - t0, "seed": seed,
         "restarts": restarts})
     resumable.remove()
     for k in range(len(restarts)):

@@ -6,8 +6,8 @@ Keys: ``format`` ("vpdr-checkpoint-1"), ``model`` (state dict), ``model_config``
 "berhu"), ``scale`` (the :class:`vpdr.losses.ScaleTracker` state), ``sequences`` (training sequence
 names), ``metric`` (their metric flags), ``K_train`` (median training intrinsics at the network
 input size), ``train_e_R_rel_deg``, ``train_winding`` (stage 1: how many times each training video's
-answers go round per walk-around, :func:`vpdr.train.monitor.winding`), for stage 1 ``seed`` (the seed it went on with) and
-``restarts`` ({seed: score} of :func:`vpdr.train.stage1.choose_restart`, empty without restarts);
+answers go round per walk-around, :func:`vpdr.train.monitor.winding`), for stage 1 ``seed`` (the
+seed it went on with) and ``restarts`` ({seed: score} of :func:`vpdr.train.stage1.choose_restart`, empty without restarts);
 periodic (resume) checkpoints add ``signature``, ``optimizer``, ``scheduler``, ``window``.
 """
 

@@ -7,7 +7,8 @@ Keys: ``format`` ("vpdr-checkpoint-1"), ``model`` (state dict), ``model_config``
 names), ``metric`` (their metric flags), ``K_train`` (median training intrinsics at the network
 input size), ``train_e_R_rel_deg``, ``train_winding`` (stage 1: how many times each training video's
 answers go round per walk-around, :func:`vpdr.train.monitor.winding`), for stage 1 ``seed`` (the
-seed it went on with) and ``restarts`` ({seed: score} of :func:`vpdr.train.stage1.choose_restart`, empty without restarts);
+seed it went on with) and ``restarts`` ({seed: score} of :func:`vpdr.train.stage1.choose_restart`,
+empty without restarts);
 periodic (resume) checkpoints add ``signature``, ``optimizer``, ``scheduler``, ``window``.
 """
 

@@ -479,3 +479,32 @@ for run in seq60_seed1 first30 first30_seed1 res96_seed1; do
         --rerun-triggers mtime --allowed-rules train_stage1
     python_bench --workdir "$RUNS/car_$run" --setting "no_scene_cues_car_$run" --methods vpdr
 done
+# 26. why stage 1's plateau: how often its answers go round twice per walk-around (bench_fold.py) for
+#     the networks of steps 24-25; stage 1's first 1000 steps with the six restart seeds of run seeds 0
+#     and 1, on step 24's 30 videos, as they are and with train.far_pairs 0.5 (bench_plateau.py, one
+#     thread each); and cars whose front and back differ more (synth.shape_ranges: cabin rearwards, a
+#     slanted windscreen, an upright rear window, a dropped bonnet; a new rendering, 30 + 4 videos, the
+#     same scenes and paths): VpDR-Net with restarts, VPNet supervised and + aligned
+REC=${OUT%generalization.csv}
+for run in res96_seed1 seq60_seed1 first30 first30_seed1; do
+    .venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_$run" --setting "no_scene_cues_car_$run" \
+        --checkpoint "$RUNS/car_$run/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append
+done
+SEEDS=(0 1817441348 993632895 1 1189033389 1596810411)  # vpdr.train.stage1.restart_seeds(0 and 1, 3)
+FULL=("$ROOT/config.yaml" "$ROOT/config/learn.yaml" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/full_oracle.yaml")
+.venv/bin/python benchmarks/bench_plateau.py --workdir "$RUNS/car_res96" --setting car_full --configfile "${FULL[@]}" \
+    --seeds "${SEEDS[@]}" --threads 1 --out "${REC}plateau.csv" --append
+.venv/bin/python benchmarks/bench_plateau.py --workdir "$RUNS/car_res96" --setting car_full_far_pairs50 \
+    --configfile "${FULL[@]}" --set train.far_pairs=0.5 --seeds "${SEEDS[@]}" --threads 1 --out "${REC}plateau.csv" --append
+cat > "$RUNS/asym.yaml" <<'YAML'
+synth:
+  shape_ranges: {cabin_offset: [-0.18, -0.10], windscreen_slant: [0.28, 0.38], rear_slant: [0.03, 0.12],
+                 nose_drop: [0.12, 0.20]}
+YAML
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "$ROOT/$RUNS/full_oracle.yaml" \
+    "$ROOT/$RUNS/restarts3.yaml" --directory "$RUNS/car_asym" "${DATA[@]}" results/models/car/vpdr/stage1.pt
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "${VP[@]}" --rerun-triggers mtime \
+    --directory "$RUNS/car_asym" results/models/car/vpnet_supervised/model.pt results/models/car/vpnet_aligned/model.pt
+python_bench --workdir "$RUNS/car_asym" --setting no_scene_cues_car_asym --methods vpdr vpnet_aligned vpnet_supervised
+.venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym" --setting no_scene_cues_car_asym \
+    --checkpoint "$RUNS/car_asym/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append

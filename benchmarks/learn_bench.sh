@@ -506,5 +506,6 @@ YAML
 "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "${VP[@]}" --rerun-triggers mtime \
     --directory "$RUNS/car_asym" results/models/car/vpnet_supervised/model.pt results/models/car/vpnet_aligned/model.pt
 python_bench --workdir "$RUNS/car_asym" --setting no_scene_cues_car_asym --methods vpdr vpnet_aligned vpnet_supervised
+.venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/car_asym" --categories car --out "${REC}alignment_car_asym.csv"
 .venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym" --setting no_scene_cues_car_asym \
     --checkpoint "$RUNS/car_asym/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append

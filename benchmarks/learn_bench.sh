@@ -509,3 +509,12 @@ python_bench --workdir "$RUNS/car_asym" --setting no_scene_cues_car_asym --metho
 .venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/car_asym" --categories car --out "${REC}alignment_car_asym.csv"
 .venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym" --setting no_scene_cues_car_asym \
     --checkpoint "$RUNS/car_asym/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append
+# the same cars, VpDR-Net's full setting as a plain run (no restarts) with run seed 1
+mkdir -p "$RUNS/car_asym_seed1/results"
+cp -al "$RUNS/car_asym/resources" "$RUNS/car_asym_seed1/"
+cp -al "$RUNS/car_asym/results/stores" "$RUNS/car_asym/results/oracle_clouds" "$RUNS/car_asym_seed1/results/"
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "$ROOT/$RUNS/full_oracle.yaml" --config seed=1 \
+    --rerun-triggers mtime --allowed-rules train_stage1 --directory "$RUNS/car_asym_seed1" results/models/car/vpdr/stage1.pt
+python_bench --workdir "$RUNS/car_asym_seed1" --setting no_scene_cues_car_asym_seed1 --methods vpdr
+.venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_seed1" --setting no_scene_cues_car_asym_seed1 \
+    --checkpoint "$RUNS/car_asym_seed1/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append

@@ -45,6 +45,7 @@ from scipy.spatial import cKDTree
 
 from vpdr.data import PairBatches
 from vpdr.geometry import geodesic_angle
+from vpdr.metrics.pose import relative_pose_errors
 from vpdr.reconstruct.fuse import read_ply
 from vpdr.train import TrainConfig
 from vpdr.train.checkpoint import load_model
@@ -88,7 +89,38 @@ def category_symmetry(instances: Path) -> dict:
             "n_instances": len(half)}
 
 
-def fold_row(checkpoint: Path, workdir: Path, stores_kind: str, frames: int) -> dict:
+def own_videos(model, stores, clouds, views, frames: int = 64) -> dict:
+    """A network on its training videos (eval mode, the centred views it was trained on), one
+    prediction per frame: ``true`` / ``pred`` relative angles (deg) of every pair of each video,
+    pooled; per video its ``winding`` and its median ``e_R_rel`` (deg, as stage 1 logs it)."""
+    data = PairBatches(stores, views, seed=0, n_steps=1, clouds=clouds if views.object_crop else None)
+    out = {"true": [], "pred": [], "winding": [], "e_R_rel": []}
+    for k, s in enumerate(stores):
+        inputs = (lambda f, k=k: data.frame_input(k, f)["image"]) if views.object_crop else None
+        p = predict_store_poses(model, s, frames, inputs=inputs)
+        v = video_fold(p["R"], p["R_hat"])
+        out["true"].append(v["true"])
+        out["pred"].append(v["pred"])
+        out["winding"].append(v["winding"])
+        out["e_R_rel"].append(float(np.median(relative_pose_errors(p["R"], p["T"], p["R_hat"], p["T_hat"])[0])))
+    return {"true": np.concatenate(out["true"]), "pred": np.concatenate(out["pred"]),
+            "winding": np.array(out["winding"]), "e_R_rel": np.array(out["e_R_rel"])}
+
+
+def fold_figures(v: dict) -> dict:
+    """The CSV's figures of :func:`own_videos`' output (see the module docstring)."""
+    true, pred, wind = v["true"], v["pred"], v["winding"]
+    row = {"n_videos": len(wind)}
+    for a, b in zip(BINS[:-1], BINS[1:], strict=True):
+        m = (true >= a) & ((true < b) if b < 180 else (true <= b))
+        row[f"pred_rel_{a}_{b}"] = float(np.median(pred[m])) if m.any() else float("nan")
+    row.update(videos_once=float(np.mean(wind == 1)), videos_twice=float(np.mean(wind == 2)),
+               videos_none=float(np.mean(wind == 0)))
+    return row
+
+
+def fold_row(checkpoint: Path, workdir: Path, stores_kind: str, frames: int) -> tuple[str, dict]:
+    """(category, the CSV figures) of a checkpoint on its training stores under ``workdir``."""
     model, ck = load_model(checkpoint)
     names = ck["sequences"]
     res = workdir / "results"
@@ -100,34 +132,12 @@ def fold_row(checkpoint: Path, workdir: Path, stores_kind: str, frames: int) -> 
         raise FileNotFoundError(f"{checkpoint}: its training stores are not under {res / 'stores' / stores_kind} "
                                 f"({len(missing)} missing, e.g. {missing[0]}); pass --stores or --workdir of the run")
     views = ck.get("input", {})
-    data = PairBatches(stores, data_config(model.config, TrainConfig(
-        object_crop=bool(views.get("object_crop", False)), crop_margin=float(views.get("crop_margin", 1.1)))),
-        seed=0, n_steps=1, clouds=clouds if views.get("object_crop") else None)
-    true, pred, wind = [], [], []
-    for k, s in enumerate(stores):
-        inputs = (lambda f, k=k: data.frame_input(k, f)["image"]) if views.get("object_crop") else None
-        p = predict_store_poses(model, s, frames, inputs=inputs)
-        v = video_fold(p["R"], p["R_hat"])
-        true.append(v["true"])
-        pred.append(v["pred"])
-        wind.append(v["winding"])
-    true, pred, wind = np.concatenate(true), np.concatenate(pred), np.array(wind)
-    row = {"n_videos": len(stores)}
-    for a, b in zip(BINS[:-1], BINS[1:], strict=True):
-        m = (true >= a) & ((true < b) if b < 180 else (true <= b))
-        row[f"pred_rel_{a}_{b}"] = float(np.median(pred[m])) if m.any() else float("nan")
-    row.update(videos_once=float(np.mean(wind == 1)), videos_twice=float(np.mean(wind == 2)),
-               videos_none=float(np.mean(wind == 0)),
-               train_e_R_rel=float(np.median(list(ck["train_e_R_rel_deg"].values())))
+    views = data_config(model.config, TrainConfig(object_crop=bool(views.get("object_crop", False)),
+                                                  crop_margin=float(views.get("crop_margin", 1.1))))
+    row = fold_figures(own_videos(model, stores, clouds, views, frames))
+    row.update(train_e_R_rel=float(np.median(list(ck["train_e_R_rel_deg"].values())))
                if ck.get("train_e_R_rel_deg") else float("nan"), seed=ck.get("seed"))
-    return row
-
-
-def fold_category(checkpoint: Path) -> str:
-    """The category of a checkpoint's training videos (``<category>/<sequence>`` names)."""
-    from vpdr.train.checkpoint import load_checkpoint
-
-    return load_checkpoint(checkpoint)["sequences"][0].split("/", 1)[0]
+    return names[0].split("/", 1)[0], row
 
 
 def main(argv=None) -> None:
@@ -141,8 +151,8 @@ def main(argv=None) -> None:
     ap.add_argument("--append", action="store_true", help="replace only this --setting's row of --out")
     a = ap.parse_args(argv)
     torch.manual_seed(0)
-    category = fold_category(a.checkpoint)
-    row = {"setting": a.setting, "category": category, **fold_row(a.checkpoint, a.workdir, a.stores, a.frames),
+    category, figures = fold_row(a.checkpoint, a.workdir, a.stores, a.frames)
+    row = {"setting": a.setting, "category": category, **figures,
            **category_symmetry(a.workdir / "resources" / "synth" / category / "testset" / "instances"),
            "cpu": cpu_name()}
     print(row, flush=True)

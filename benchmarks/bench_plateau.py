@@ -36,33 +36,15 @@ from pathlib import Path
 import numpy as np
 import torch
 from _bench import cpu_name, other_settings, write_csv
-from bench_fold import BINS, video_fold
+from bench_fold import fold_figures, own_videos
 from bench_stage1_levers import merged_config
 
 from vpdr.augment import AugmentConfig
 from vpdr.config import from_dict
-from vpdr.data import PairBatches
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train import TrainConfig, train_stage1
 from vpdr.train.checkpoint import load_checkpoint, save_checkpoint
-from vpdr.train.monitor import predict_store_poses
 from vpdr.train.stage1 import data_config, input_views, restart_score, sequence_name
-
-
-def own_videos(model, stores, clouds, views) -> dict:
-    """The fold figures of a network on its training videos (see the module docstring)."""
-    data = PairBatches(stores, views, seed=0, n_steps=1, clouds=clouds)
-    true, pred, wind = [], [], []
-    for k, s in enumerate(stores):
-        inputs = (lambda f, k=k: data.frame_input(k, f)["image"]) if views.object_crop else None
-        p = predict_store_poses(model, s, 64, inputs=inputs)
-        v = video_fold(p["R"], p["R_hat"])
-        true.append(v["true"])
-        pred.append(v["pred"])
-        wind.append(v["winding"])
-    true, pred, wind = np.concatenate(true), np.concatenate(pred), np.array(wind)
-    return {"pred_rel_150_180": float(np.median(pred[true >= BINS[-2]])), "videos_once": float(np.mean(wind == 1)),
-            "videos_twice": float(np.mean(wind == 2)), "videos_none": float(np.mean(wind == 0))}
 
 
 def main(argv=None) -> None:
@@ -112,11 +94,15 @@ def main(argv=None) -> None:
                 "stage": 1, "seed": seed, "sequences": [sequence_name(s) for s in stores], "input": input_views(views)})
             (run / "stage1.resume.pt").unlink()
         model = _model(model_cfg, load_checkpoint(ckpt)).eval()
+        v = own_videos(model, stores, clouds, views)
+        fold = fold_figures(v)
         row = {"category": a.category, "setting": a.setting, "seed": seed, "steps": a.stop,
                "schedule_steps": train_cfg.steps, "n_sequences": len(stores), "overrides": " ".join(a.overrides),
                "restart_score": restart_score(run / "losses.csv", a.stop, train_cfg.log_every),
-               "own_e_R_rel": _own_e_R_rel(model, stores, clouds, views),
-               **own_videos(model, stores, clouds, views), "seconds": seconds,
+               # the median over videos of each video's median, as stage 1's train_e_R_rel_deg
+               "own_e_R_rel": float(np.median(v["e_R_rel"])),
+               **{k: fold[k] for k in ("pred_rel_150_180", "videos_once", "videos_twice", "videos_none")},
+               "seconds": seconds,
                "train_threads": a.threads if a.score_only else torch.get_num_threads(), "cpu": cpu_name()}
         print(row, flush=True)
         rows.append(row)
@@ -127,17 +113,6 @@ def _model(model_cfg: ModelConfig, ck: dict) -> VpDRNet:
     model = VpDRNet(model_cfg)
     model.load_state_dict(ck["model"])
     return model
-
-
-def _own_e_R_rel(model, stores, clouds, views) -> float:
-    """Median over the training videos of each video's median e_R^rel (the checkpoint's
-    ``train_e_R_rel_deg`` as stage 1 logs it at its end)."""
-    from vpdr.train.monitor import relative_rotation_errors
-
-    data = PairBatches(stores, views, seed=0, n_steps=1, clouds=clouds)
-    per = [np.median(relative_rotation_errors(model, s, 64, (lambda f, k=k: data.frame_input(k, f)["image"])
-                                              if views.object_crop else None)) for k, s in enumerate(stores)]
-    return float(np.median(per))
 
 
 if __name__ == "__main__":

@@ -292,9 +292,7 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
         return (lambda f: data.frame_input(i, f)["image"]) if views.object_crop else None
 
     e_R, turns = {}, {}
-    for i, (n, s) in enumerate(zip(names, stores, strict=True)):
-        if not cfg.monitor_frames:
-            break
+    for i, (n, s) in enumerate(zip(names, stores, strict=True) if cfg.monitor_frames else ()):
         p = predict_store_poses(model, s, cfg.monitor_frames, inputs=views_of(i))
         e_R[n] = float(np.median(relative_pose_errors(p["R"], p["T"], p["R_hat"], p["T_hat"])[0]))
         turns[n] = winding(p["R"], p["R_hat"])[0]

@@ -518,3 +518,43 @@ cp -al "$RUNS/car_asym/results/stores" "$RUNS/car_asym/results/oracle_clouds" "$
 python_bench --workdir "$RUNS/car_asym_seed1" --setting no_scene_cues_car_asym_seed1 --methods vpdr
 .venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_seed1" --setting no_scene_cues_car_asym_seed1 \
     --checkpoint "$RUNS/car_asym_seed1/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append
+# 27. the paper's ablations on the front/back-distinct cars of step 26, run seeds 0 and 1: full (a plain
+#     2000-step run; seed 1 is car_asym_seed1's stage 1, scored), NoProb, NoDepth, NoAug, one thread each
+#     (the recorded rows ran two at a time), each scored by the bench protocol
+ASYM=(.venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/car_asym" --steps 2000 --configfile
+      config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" "$RUNS/asym.yaml" "$RUNS/full_oracle.yaml"
+      --out "${REC}stage1_levers.csv" --append)
+mkdir -p "$RUNS/car_asym/levers/car_asym_full_seed1"
+cp "$RUNS/car_asym_seed1/results/models/car/vpdr/stage1.pt" "$RUNS/car_asym/levers/car_asym_full_seed1/"
+cp "$RUNS/car_asym_seed1/results/models/car/vpdr/stage1_losses.csv" "$RUNS/car_asym/levers/car_asym_full_seed1/losses.csv"
+OMP_NUM_THREADS=1 "${ASYM[@]}" --seed 1 --setting car_asym_full_seed1 --score-only
+for s in 0 1; do
+    for v in full noprob nodepth noaug; do
+        case $v in
+            full) SET=(); NAME=full ;;
+            noprob) SET=(train.prob=false); NAME=full_noprob ;;
+            nodepth) SET=(model.depth_branch=false); NAME=full_nodepth ;;
+            noaug) SET=(augment.enabled=false); NAME=noaug ;;
+        esac
+        [ "$v$s" = full1 ] && continue
+        OMP_NUM_THREADS=1 "${ASYM[@]}" --set "${SET[@]}" --seed $s --setting "car_asym_${NAME}_seed$s"
+    done
+    for n in full noprob nodepth noaug; do
+        case $n in full) n=full ;; noaug) n=noaug ;; *) n=full_$n ;; esac
+        python_bench --workdir "$RUNS/car_asym" --setting "no_scene_cues_car_asym_ablation_${n}_seed$s" \
+            --methods vpdr --vpdr-checkpoint "$RUNS/car_asym/levers/car_asym_${n}_seed$s/stage1.pt"
+    done
+done
+#     and the same cars trained on their own COLMAP reconstructions (as step 23; run seed 0, a plain run),
+#     VPNet + aligned and supervised on the same frames (step 18's VP overlays)
+A=("${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "$ROOT/$RUNS/recon_full.yaml")
+mkdir -p "$RUNS/car_asym_recon"
+cp -al "$RUNS/car_asym/resources" "$RUNS/car_asym_recon/"
+"${A[@]}" --rerun-triggers mtime --directory "$RUNS/car_asym_recon" results/models/car/vpdr/stage1.pt
+"${A[@]}" "${VP[@]}" --rerun-triggers mtime --directory "$RUNS/car_asym_recon" \
+    results/models/car/vpnet_aligned/model.pt results/models/car/vpnet_supervised/model.pt
+python_bench --workdir "$RUNS/car_asym_recon" --setting no_scene_cues_car_asym_recon
+.venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/car_asym_recon" --categories car \
+    --out "${REC}alignment_car_asym_recon.csv"
+.venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_recon" --stores recon --setting no_scene_cues_car_asym_recon \
+    --checkpoint "$RUNS/car_asym_recon/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append

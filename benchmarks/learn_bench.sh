@@ -558,3 +558,13 @@ python_bench --workdir "$RUNS/car_asym_recon" --setting no_scene_cues_car_asym_r
     --out "${REC}alignment_car_asym_recon.csv"
 .venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_recon" --stores recon --setting no_scene_cues_car_asym_recon \
     --checkpoint "$RUNS/car_asym_recon/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append
+#     and VpDR-Net on the same reconstructions with run seed 1 (a plain run, one thread)
+mkdir -p "$RUNS/car_asym_recon_seed1/results"
+cp -al "$RUNS/car_asym_recon/resources" "$RUNS/car_asym_recon_seed1/"
+for d in stores clouds reconstruction frames; do cp -al "$RUNS/car_asym_recon/results/$d" "$RUNS/car_asym_recon_seed1/results/"; done
+"${A[@]}" --config seed=1 --rerun-triggers mtime --allowed-rules train_stage1 -j1 --directory "$RUNS/car_asym_recon_seed1" \
+    results/models/car/vpdr/stage1.pt
+python_bench --workdir "$RUNS/car_asym_recon_seed1" --setting no_scene_cues_car_asym_recon_seed1 --methods vpdr
+.venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_recon_seed1" --stores recon \
+    --setting no_scene_cues_car_asym_recon_seed1 --out "${REC}fold.csv" --append \
+    --checkpoint "$RUNS/car_asym_recon_seed1/results/models/car/vpdr/stage1.pt"

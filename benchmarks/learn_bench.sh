@@ -568,3 +568,15 @@ python_bench --workdir "$RUNS/car_asym_recon_seed1" --setting no_scene_cues_car_
 .venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_recon_seed1" --stores recon \
     --setting no_scene_cues_car_asym_recon_seed1 --out "${REC}fold.csv" --append \
     --checkpoint "$RUNS/car_asym_recon_seed1/results/models/car/vpdr/stage1.pt"
+#     and 60 training videos of the same cars (seq000-059, the first 34 those above; held-out seq060-063),
+#     VpDR-Net's full setting as a plain run, run seed 0
+mkdir -p "$RUNS/car_asym_seq60/results"
+cp -al "$RUNS/car_asym/resources" "$RUNS/car_asym_seq60/"
+cp -al "$RUNS/car_asym/results/stores" "$RUNS/car_asym/results/oracle_clouds" "$RUNS/car_asym_seq60/results/"
+rm -r "$RUNS/car_asym_seq60/resources/synth/car/validation_single"   # made for the 30-video run's instances
+D60=(resources/synth/car/testset); for i in 60 61 62 63; do D60+=("resources/synth/car/sequences/seq0$i"); done
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "$ROOT/$RUNS/full_oracle.yaml" "$ROOT/$RUNS/seq60.yaml" \
+    --directory "$RUNS/car_asym_seq60" "${D60[@]}" results/models/car/vpdr/stage1.pt --rerun-triggers mtime
+python_bench --workdir "$RUNS/car_asym_seq60" --setting no_scene_cues_car_asym_seq60 --methods vpdr
+.venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_seq60" --setting no_scene_cues_car_asym_seq60 \
+    --checkpoint "$RUNS/car_asym_seq60/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append

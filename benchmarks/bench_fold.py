@@ -3,7 +3,7 @@
 Run from the repository root on a finished run (config/learn.yaml's DAG, any training stores)::
 
     python benchmarks/bench_fold.py --workdir RUN --checkpoint RUN/results/models/car/vpdr/stage1.pt
-        --setting NAME [--stores oracle|recon] [--frames 64] [--out benchmarks/results/fold.csv] [--append]
+        --setting NAME [--stores auto|oracle|recon] [--frames 64] [--out benchmarks/results/fold.csv] [--append]
 
 Stage 1 asks only that the two answers of a pair differ by the pair's relative rotation. A car seen
 from azimuth theta and from theta + 180 deg looks nearly the same (the generator's bodies are front /
@@ -119,11 +119,25 @@ def fold_figures(v: dict) -> dict:
     return row
 
 
+def stores_kind_of(names: list[str], res: Path, checkpoint: Path) -> str:
+    """``oracle`` or ``recon``: the one kind of store under ``res/stores`` that holds every one of a
+    checkpoint's training videos (its checkpoint names the videos, not the kind)."""
+    kinds = [k for k in ("oracle", "recon") if all((res / "stores" / k / f"{n}.zarr").exists() for n in names)]
+    if len(kinds) != 1:
+        raise FileNotFoundError(f"{checkpoint}: {'both kinds of' if kinds else 'no'} training stores under "
+                                f"{res / 'stores'} hold its {len(names)} videos; pass --stores oracle|recon "
+                                "(and --workdir of the run that trained it)")
+    return kinds[0]
+
+
 def fold_row(checkpoint: Path, workdir: Path, stores_kind: str, frames: int) -> tuple[str, dict]:
-    """(category, the CSV figures) of a checkpoint on its training stores under ``workdir``."""
+    """(category, the CSV figures) of a checkpoint on its training stores under ``workdir``
+    (``stores_kind``: ``oracle``, ``recon`` or ``auto``, see :func:`stores_kind_of`)."""
     model, ck = load_model(checkpoint)
     names = ck["sequences"]
     res = workdir / "results"
+    if stores_kind == "auto":
+        stores_kind = stores_kind_of(names, res, checkpoint)
     stores = [res / "stores" / stores_kind / f"{n}.zarr" for n in names]
     cloud_dir = res / ("oracle_clouds" if stores_kind == "oracle" else "clouds")
     clouds = [cloud_dir / f"{n}.ply" for n in names]
@@ -131,9 +145,9 @@ def fold_row(checkpoint: Path, workdir: Path, stores_kind: str, frames: int) -> 
     if missing:
         raise FileNotFoundError(f"{checkpoint}: its training stores are not under {res / 'stores' / stores_kind} "
                                 f"({len(missing)} missing, e.g. {missing[0]}); pass --stores or --workdir of the run")
-    views = ck.get("input", {})
-    views = data_config(model.config, TrainConfig(object_crop=bool(views.get("object_crop", False)),
-                                                  crop_margin=float(views.get("crop_margin", 1.1))))
+    trained = ck.get("input", {})
+    views = data_config(model.config, TrainConfig(object_crop=bool(trained.get("object_crop", False)),
+                                                  crop_margin=float(trained.get("crop_margin", 1.1))))
     row = fold_figures(own_videos(model, stores, clouds, views, frames))
     row.update(train_e_R_rel=float(np.median(list(ck["train_e_R_rel_deg"].values())))
                if ck.get("train_e_R_rel_deg") else float("nan"), seed=ck.get("seed"))
@@ -145,7 +159,8 @@ def main(argv=None) -> None:
     ap.add_argument("--workdir", type=Path, required=True)
     ap.add_argument("--checkpoint", type=Path, required=True)
     ap.add_argument("--setting", required=True)
-    ap.add_argument("--stores", default="oracle", choices=("oracle", "recon"))
+    ap.add_argument("--stores", default="auto", choices=("auto", "oracle", "recon"),
+                    help="the training stores' kind (default: the one kind that holds the checkpoint's videos)")
     ap.add_argument("--frames", type=int, default=64)
     ap.add_argument("--out", default="benchmarks/results/fold.csv")
     ap.add_argument("--append", action="store_true", help="replace only this --setting's row of --out")

@@ -529,18 +529,17 @@ cp "$RUNS/car_asym_seed1/results/models/car/vpdr/stage1.pt" "$RUNS/car_asym/leve
 cp "$RUNS/car_asym_seed1/results/models/car/vpdr/stage1_losses.csv" "$RUNS/car_asym/levers/car_asym_full_seed1/losses.csv"
 OMP_NUM_THREADS=1 "${ASYM[@]}" --seed 1 --setting car_asym_full_seed1 --score-only
 for s in 0 1; do
-    for v in full noprob nodepth noaug; do
-        case $v in
-            full) SET=(); NAME=full ;;
-            noprob) SET=(train.prob=false); NAME=full_noprob ;;
-            nodepth) SET=(model.depth_branch=false); NAME=full_nodepth ;;
-            noaug) SET=(augment.enabled=false); NAME=noaug ;;
+    for n in full full_noprob full_nodepth noaug; do
+        case $n in
+            full) SET=() ;;
+            full_noprob) SET=(train.prob=false) ;;
+            full_nodepth) SET=(model.depth_branch=false) ;;
+            noaug) SET=(augment.enabled=false) ;;
         esac
-        [ "$v$s" = full1 ] && continue
-        OMP_NUM_THREADS=1 "${ASYM[@]}" --set "${SET[@]}" --seed $s --setting "car_asym_${NAME}_seed$s"
+        [ "$n$s" = full1 ] && continue
+        OMP_NUM_THREADS=1 "${ASYM[@]}" --set "${SET[@]}" --seed $s --setting "car_asym_${n}_seed$s"
     done
-    for n in full noprob nodepth noaug; do
-        case $n in full) n=full ;; noaug) n=noaug ;; *) n=full_$n ;; esac
+    for n in full full_noprob full_nodepth noaug; do
         python_bench --workdir "$RUNS/car_asym" --setting "no_scene_cues_car_asym_ablation_${n}_seed$s" \
             --methods vpdr --vpdr-checkpoint "$RUNS/car_asym/levers/car_asym_${n}_seed$s/stage1.pt"
     done
@@ -556,7 +555,7 @@ cp -al "$RUNS/car_asym/resources" "$RUNS/car_asym_recon/"
 python_bench --workdir "$RUNS/car_asym_recon" --setting no_scene_cues_car_asym_recon
 .venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/car_asym_recon" --categories car \
     --out "${REC}alignment_car_asym_recon.csv"
-.venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_recon" --stores recon --setting no_scene_cues_car_asym_recon \
+.venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_recon" --setting no_scene_cues_car_asym_recon \
     --checkpoint "$RUNS/car_asym_recon/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append
 #     and VpDR-Net on the same reconstructions with run seed 1 (a plain run, one thread)
 mkdir -p "$RUNS/car_asym_recon_seed1/results"
@@ -565,7 +564,7 @@ for d in stores clouds reconstruction frames; do cp -al "$RUNS/car_asym_recon/re
 "${A[@]}" --config seed=1 --rerun-triggers mtime --allowed-rules train_stage1 -j1 --directory "$RUNS/car_asym_recon_seed1" \
     results/models/car/vpdr/stage1.pt
 python_bench --workdir "$RUNS/car_asym_recon_seed1" --setting no_scene_cues_car_asym_recon_seed1 --methods vpdr
-.venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_recon_seed1" --stores recon \
+.venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_recon_seed1" \
     --setting no_scene_cues_car_asym_recon_seed1 --out "${REC}fold.csv" --append \
     --checkpoint "$RUNS/car_asym_recon_seed1/results/models/car/vpdr/stage1.pt"
 #     and 60 training videos of the same cars (seq000-059, the first 34 those above; held-out seq060-063),

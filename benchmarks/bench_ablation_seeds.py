@@ -1,0 +1,76 @@
+"""The paper's ablations over training seeds: is each one worse than the full model beyond the seeds'
+spread? (CSV; reads recorded rows, trains nothing)
+
+Run from the repository root::
+
+    python benchmarks/bench_ablation_seeds.py [--rows benchmarks/recorded/generalization.csv]
+        --prefix no_scene_cues_car_asym_ablation_ --category car [--out benchmarks/results/ablation_seeds.csv]
+
+Reads the bench's VpDR-Net rows whose ``setting`` is ``<prefix><variant>_seed<n>`` (variant ``full``,
+``full_noprob``, ``full_nodepth``, ``noaug``: learn_bench.sh's ablation runs) and writes one row per
+ablation and metric: the per-seed differences from the full model of the same seed, their mean and
+90% Student-t interval, the one-sided p that the ablation is worse (paired; Welch's unpaired beside
+it) and a verdict (:func:`vpdr.evaluate.seeds.compare_over_seeds`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import re
+import sys
+from pathlib import Path
+
+from _bench import write_csv
+
+from vpdr.evaluate.seeds import compare_over_seeds
+
+VARIANTS = {"full_noprob": "NoProb", "full_nodepth": "NoDepth", "noaug": "NoAug"}
+METRICS = ("single_image_e_R", "validation_single_image_e_R", "cross_sequence_e_R_rel", "single_image_e_C_rel")
+
+
+def seed_table(rows: list[dict], prefix: str, category: str) -> dict[str, dict[str, dict[int, float]]]:
+    """{variant: {metric: {seed: value}}} from the bench's rows (VpDR-Net, one category)."""
+    pat = re.compile(re.escape(prefix) + r"(?P<variant>[a-z_]+?)_seed(?P<seed>\d+)$")
+    out: dict[str, dict[str, dict[int, float]]] = {}
+    for r in rows:
+        m = pat.match(r["setting"])
+        if not m or r["method"] != "vpdr" or r["category"] != category:
+            continue
+        for k in METRICS:
+            if r.get(k, "") != "":
+                out.setdefault(m["variant"], {}).setdefault(k, {})[int(m["seed"])] = float(r[k])
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rows", type=Path, default=Path("benchmarks/recorded/generalization.csv"))
+    ap.add_argument("--prefix", required=True, help="the runs' setting names up to the variant")
+    ap.add_argument("--category", default="car")
+    ap.add_argument("--level", type=float, default=0.90, help="two-sided level of the interval")
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/ablation_seeds.csv"))
+    a = ap.parse_args(argv)
+    if not a.rows.exists():
+        sys.exit(f"{a.rows}: no such file; give the bench's CSV (benchmarks/learn_bench.sh writes it) with --rows")
+    with a.rows.open(newline="") as f:
+        table = seed_table(list(csv.DictReader(f)), a.prefix, a.category)
+    if "full" not in table:
+        sys.exit(f"{a.rows}: no VpDR-Net rows named {a.prefix}full_seed<n> for {a.category}; check --prefix")
+    out = []
+    for v, name in VARIANTS.items():
+        for k in METRICS:
+            if v not in table or k not in table[v] or k not in table["full"]:
+                continue
+            c = compare_over_seeds(table[v][k], table["full"][k], lower_is_better=True, level=a.level)
+            out.append({"category": a.category, "prefix": a.prefix, "ablation": name, "metric": k, **c})
+            print(f"{name:8s} {k:30s} n={c['n_seeds']} full {c['reference_mean']:6.2f} {name} "
+                  f"{c['variant_mean']:6.2f} diff {c['mean_diff']:+6.2f} [{c['diff_lo']:+.2f}, {c['diff_hi']:+.2f}] "
+                  f"p {c['p_worse']:.3f} (Welch {c['p_worse_welch']:.3f}) worse on {c['n_worse']}: {c['verdict']}")
+    write_csv(a.out, out)
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

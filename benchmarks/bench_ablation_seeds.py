@@ -4,7 +4,8 @@ spread? (CSV; reads recorded rows, trains nothing)
 Run from the repository root::
 
     python benchmarks/bench_ablation_seeds.py [--rows benchmarks/recorded/generalization.csv]
-        --prefix no_scene_cues_car_asym_ablation_ --category car [--out benchmarks/results/ablation_seeds.csv]
+        --prefix no_scene_cues_car_asym_ablation_ --category car [--row full:1=SETTING ...]
+        [--out benchmarks/results/ablation_seeds.csv]
 
 Reads the bench's VpDR-Net rows whose ``setting`` is ``<prefix><variant>_seed<n>`` (variant ``full``,
 ``full_noprob``, ``full_nodepth``, ``noaug``: learn_bench.sh's ablation runs) and writes one row per
@@ -29,17 +30,36 @@ VARIANTS = {"full_noprob": "NoProb", "full_nodepth": "NoDepth", "noaug": "NoAug"
 METRICS = ("single_image_e_R", "validation_single_image_e_R", "cross_sequence_e_R_rel", "single_image_e_C_rel")
 
 
-def seed_table(rows: list[dict], prefix: str, category: str) -> dict[str, dict[str, dict[int, float]]]:
-    """{variant: {metric: {seed: value}}} from the bench's rows (VpDR-Net, one category)."""
+def seed_table(rows: list[dict], prefix: str, category: str,
+               extra: dict[str, tuple[str, int]] | None = None) -> dict[str, dict[str, dict[int, float]]]:
+    """{variant: {metric: {seed: value}}} from the bench's rows (VpDR-Net, one category); ``extra``
+    names rows by setting that the pattern does not match: {setting: (variant, seed)}."""
     pat = re.compile(re.escape(prefix) + r"(?P<variant>[a-z_]+?)_seed(?P<seed>\d+)$")
+    extra = extra or {}
     out: dict[str, dict[str, dict[int, float]]] = {}
     for r in rows:
-        m = pat.match(r["setting"])
-        if not m or r["method"] != "vpdr" or r["category"] != category:
+        if r["method"] != "vpdr" or r["category"] != category:
+            continue
+        if r["setting"] in extra:
+            variant, seed = extra[r["setting"]]
+        elif m := pat.match(r["setting"]):
+            variant, seed = m["variant"], int(m["seed"])
+        else:
             continue
         for k in METRICS:
             if r.get(k, "") != "":
-                out.setdefault(m["variant"], {}).setdefault(k, {})[int(m["seed"])] = float(r[k])
+                out.setdefault(variant, {}).setdefault(k, {})[seed] = float(r[k])
+    return out
+
+
+def parse_extra(items: list[str]) -> dict[str, tuple[str, int]]:
+    """``VARIANT:SEED=SETTING`` items -> {setting: (variant, seed)}."""
+    out = {}
+    for it in items:
+        m = re.fullmatch(r"(?P<variant>[a-z_]+):(?P<seed>\d+)=(?P<setting>\S+)", it)
+        if not m:
+            raise ValueError(f"--row {it!r}: expected VARIANT:SEED=SETTING, e.g. full:1=my_full_run_seed1")
+        out[m["setting"]] = (m["variant"], int(m["seed"]))
     return out
 
 
@@ -48,13 +68,19 @@ def main(argv=None) -> int:
     ap.add_argument("--rows", type=Path, default=Path("benchmarks/recorded/generalization.csv"))
     ap.add_argument("--prefix", required=True, help="the runs' setting names up to the variant")
     ap.add_argument("--category", default="car")
+    ap.add_argument("--row", nargs="*", default=[], metavar="VARIANT:SEED=SETTING",
+                    help="a row the prefix does not name, e.g. a full run scored under another setting name")
     ap.add_argument("--level", type=float, default=0.90, help="two-sided level of the interval")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/ablation_seeds.csv"))
     a = ap.parse_args(argv)
     if not a.rows.exists():
         sys.exit(f"{a.rows}: no such file; give the bench's CSV (benchmarks/learn_bench.sh writes it) with --rows")
+    try:
+        extra = parse_extra(a.row)
+    except ValueError as e:
+        ap.error(str(e))
     with a.rows.open(newline="") as f:
-        table = seed_table(list(csv.DictReader(f)), a.prefix, a.category)
+        table = seed_table(list(csv.DictReader(f)), a.prefix, a.category, extra)
     if "full" not in table:
         sys.exit(f"{a.rows}: no VpDR-Net rows named {a.prefix}full_seed<n> for {a.category}; check --prefix")
     out = []

@@ -528,7 +528,8 @@ mkdir -p "$RUNS/car_asym/levers/car_asym_full_seed1"
 cp "$RUNS/car_asym_seed1/results/models/car/vpdr/stage1.pt" "$RUNS/car_asym/levers/car_asym_full_seed1/"
 cp "$RUNS/car_asym_seed1/results/models/car/vpdr/stage1_losses.csv" "$RUNS/car_asym/levers/car_asym_full_seed1/losses.csv"
 OMP_NUM_THREADS=1 "${ASYM[@]}" --seed 1 --setting car_asym_full_seed1 --score-only
-for s in 0 1; do
+asym_ablations() {  # asym_ablations SEED: the four settings trained with run seed SEED, then scored
+    local s=$1 n SET
     for n in full full_noprob full_nodepth noaug; do
         case $n in
             full) SET=() ;;
@@ -537,13 +538,14 @@ for s in 0 1; do
             noaug) SET=(augment.enabled=false) ;;
         esac
         [ "$n$s" = full1 ] && continue
-        OMP_NUM_THREADS=1 "${ASYM[@]}" --set "${SET[@]}" --seed $s --setting "car_asym_${n}_seed$s"
+        OMP_NUM_THREADS=1 "${ASYM[@]}" --set "${SET[@]}" --seed "$s" --setting "car_asym_${n}_seed$s"
     done
     for n in full full_noprob full_nodepth noaug; do
         python_bench --workdir "$RUNS/car_asym" --setting "no_scene_cues_car_asym_ablation_${n}_seed$s" \
             --methods vpdr --vpdr-checkpoint "$RUNS/car_asym/levers/car_asym_${n}_seed$s/stage1.pt"
     done
-done
+}
+for s in 0 1; do asym_ablations $s; done
 #     and the same cars trained on their own COLMAP reconstructions (as step 23; run seed 0, a plain run),
 #     VPNet + aligned and supervised on the same frames (step 18's VP overlays)
 A=("${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "$ROOT/$RUNS/recon_full.yaml")
@@ -579,3 +581,19 @@ D60=(resources/synth/car/testset); for i in 60 61 62 63; do D60+=("resources/syn
 python_bench --workdir "$RUNS/car_asym_seq60" --setting no_scene_cues_car_asym_seq60 --methods vpdr
 .venv/bin/python benchmarks/bench_fold.py --workdir "$RUNS/car_asym_seq60" --setting no_scene_cues_car_asym_seq60 \
     --checkpoint "$RUNS/car_asym_seq60/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append
+# 28. the same ablations with run seeds 2, 3 and 4 (five seeds in all), and each ablation against full
+#     paired by seed (bench_ablation_seeds.py: mean difference, 90% Student-t interval, one-sided p),
+#     for these cars and for step 21's chairs (two seeds; chair full seed 1 is step 20's plain run,
+#     scored as no_scene_cues_chair_rerun_e_C)
+for s in 2 3 4; do asym_ablations $s; done
+.venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_car_asym_ablation_ \
+    --category car --out "${REC}ablation_seeds_car_asym.csv"
+.venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_chair_ablation_ \
+    --category chair --row full:1=no_scene_cues_chair_rerun_e_C --out "${REC}ablation_seeds_chair.csv"
+#     and step 14-15's ablations on the shipped cars (full = plus_jitters_warp_store_depth, NoAug =
+#     plus_jitters; seeds 0-2 of full and NoAug, 0 and 2 of NoProb and NoDepth), scored under the names below
+.venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_ablation_ --category car \
+    --row full:0=no_scene_cues_stage1_fit_jitters_warp_store_depth noaug:0=no_scene_cues_stage1_fit_jitters \
+    noaug:1=no_scene_cues_ablation_plus_jitters_seed1 noaug:2=no_scene_cues_ablation_plus_jitters_seed2 \
+    full_nodepth:0=no_scene_cues_ablation_full_nodepth full_noprob:0=no_scene_cues_ablation_full_noprob \
+    --out "${REC}ablation_seeds_car.csv"

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import pandas as pd
+import pytest
 
-from vpdr.evaluate.claims import check_claims, main
+from vpdr.evaluate.claims import check_claims, check_claims_over_seeds, main
 
 
 def _write(d, name, rows):
@@ -48,3 +49,33 @@ def test_cli_writes_the_checks_and_rejects_a_missing_folder(tmp_path, capsys):
     assert "5 hold, 3 fail, 1 missing" in capsys.readouterr().out
     assert main([str(tmp_path / "nope")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def _seed_tables(d, e_full, e_noprob, e_nodepth, e_C_ours):
+    d.mkdir()
+    p = {"class": "car", "test_set": "heldout-sequences"}
+    _write(d, "posest.csv", [{**p, "method": "VpDR-Net", "e_R": e_full, "e_C": e_C_ours},
+                             {**p, "method": "VPNet + aligned", "e_R": e_full + 1.0, "e_C": 0.4}])
+    _write(d, "ablation.csv", [{**p, "method": "VpDR-Net", "e_R": e_full},
+                               {**p, "method": "VpDR-Net-NoProb", "e_R": e_noprob},
+                               {**p, "method": "VpDR-Net-NoDepth", "e_R": e_nodepth}])
+    return d
+
+
+def test_claims_over_seeds_are_judged_on_the_per_run_differences(tmp_path, capsys):
+    # seeds 10-30 deg apart; NoProb 3 deg worse on each (+-0.5): told apart only because it is paired;
+    # NoDepth worse on one run, better on two; VpDR-Net's e_C above VPNet + aligned's on every run
+    runs = [_seed_tables(tmp_path / f"s{k}", *v) for k, v in enumerate(
+        [(10.0, 13.0, 15.0, 0.5), (30.0, 33.5, 28.0, 0.55), (20.0, 22.6, 19.0, 0.52)])]
+    v = {(r["claim"], r["metric"]): r for r in check_claims_over_seeds(runs)}
+    r = v[("NoProb is worse than the full model", "e_R")]
+    assert r["verdict"] == "holds" and r["n_runs"] == 3 and r["n_holds"] == 3
+    assert r["mean_diff"] == pytest.approx(3.0333, abs=1e-3) and r["diff_lo"] > 0 and r["p_holds"] < 0.01
+    assert v[("NoDepth is worse than the full model", "e_R")]["verdict"] == "not told apart"
+    # e_R: VpDR-Net exactly 1 deg better on every run; e_C worse on every run
+    assert v[("VpDR-Net beats VPNet + aligned", "e_R")]["verdict"] == "holds"
+    assert v[("VpDR-Net beats VPNet + aligned", "e_C")]["verdict"] == "fails"
+    assert v[("NoAug is worse than the full model", "e_R")]["verdict"] == "missing"
+    assert main([str(p) for p in runs] + ["--out", str(tmp_path / "claims.csv")]) == 0
+    assert "2 hold, 1 fail, 1 not told apart, 1 missing" in capsys.readouterr().out
+    assert len(pd.read_csv(tmp_path / "claims.csv")) == 5

@@ -15,6 +15,13 @@ fraction of accurate predictions, not the full model's, so the tables cannot tel
 random-confidence rows (VpDR-Net-Rand) can, and are checked.
 
 A check whose rows are missing (a method not run) is reported as ``missing``, not as a failure.
+
+One run is one draw of the training seed, and two seeds of one setting can differ by as much as
+the ablations do. Given several runs' tables (the same config with ``--config seed=N``, each in its
+own ``--directory``), :func:`check_claims_over_seeds` pairs each check's two numbers by run and
+judges it on their per-run differences (:func:`vpdr.evaluate.seeds.compare_over_seeds`): ``holds``
+when the 90% Student-t interval of the mean difference lies wholly on the claim's side, ``fails``
+when wholly on the other, else ``not told apart``.
 """
 
 from __future__ import annotations
@@ -24,6 +31,8 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+
+from vpdr.evaluate.seeds import compare_over_seeds
 
 ABLATIONS = ("NoProb", "NoDepth", "NoAug")
 
@@ -43,14 +52,16 @@ def _row(claim: str, cls: str, test_set: str, ours: float, other: float, lower_i
     else:
         verdict = "holds" if (ours < other if lower_is_better else ours > other) else "fails"
     return {"claim": claim, "class": cls, "test_set": test_set, "metric": metric, "method": ours_name,
-            "value": ours, "baseline": other_name, "baseline_value": other, "verdict": verdict}
+            "value": ours, "baseline": other_name, "baseline_value": other, "lower_is_better": lower_is_better,
+            "verdict": verdict}
 
 
 def check_claims(tables_dir, depth_fraction: float = 0.1) -> list[dict]:
     """Every claim on the tables in ``tables_dir`` (posest, ablation, completion, depth .csv).
 
     Returns:
-        rows: claim, class, test_set, metric, method, value, baseline, baseline_value, verdict
+        rows: claim, class, test_set, metric, method, value, baseline, baseline_value,
+        lower_is_better (of ``value``: the claim holds when it is below ``baseline_value``), verdict
         (``holds`` / ``fails`` / ``missing``). Tables that are absent give no rows.
     """
     d = Path(tables_dir)
@@ -94,24 +105,75 @@ def check_claims(tables_dir, depth_fraction: float = 0.1) -> list[dict]:
     return rows
 
 
+KEY = ("claim", "class", "test_set", "metric", "method", "baseline")
+
+
+def check_claims_over_seeds(tables_dirs, depth_fraction: float = 0.1, level: float = 0.90) -> list[dict]:
+    """Every claim over several runs' tables (one folder per training seed), paired by run.
+
+    Args:
+        tables_dirs: the runs' ``results/tables`` folders, each one seed of the same setting.
+        level: two-sided level of the interval on the mean difference.
+
+    Returns:
+        rows: the keys of :func:`check_claims`, ``n_runs``, ``value`` / ``baseline_value`` (means over the
+        runs), ``mean_diff`` (value - baseline), ``diff_lo`` / ``diff_hi``, ``p_holds`` (one-sided paired
+        t-test of the claim), ``n_holds`` (runs on which it holds) and ``verdict``: ``holds`` /
+        ``fails`` / ``not told apart`` / ``missing`` (fewer than two runs with both numbers).
+    """
+    per_run = [check_claims(d, depth_fraction) for d in tables_dirs]
+    keys: list[tuple] = []
+    vals: dict[tuple, tuple[dict, dict, bool]] = {}
+    for k, rows in enumerate(per_run):
+        for r in rows:
+            key = tuple(r[c] for c in KEY)
+            if key not in vals:
+                keys.append(key)
+                vals[key] = ({}, {}, bool(r["lower_is_better"]))
+            if r["verdict"] != "missing":
+                vals[key][0][k], vals[key][1][k] = r["value"], r["baseline_value"]
+    out = []
+    for key in keys:
+        v, b, lower = vals[key]
+        # "the variant is worse" with the direction flipped is "the claim holds"
+        c = compare_over_seeds(v, b, lower_is_better=not lower, level=level)
+        verdict = {"worse": "holds", "better": "fails", "not told apart": "not told apart"}.get(c["verdict"], "missing")
+        out.append({**dict(zip(KEY, key, strict=True)), "n_runs": c["n_seeds"], "value": c["variant_mean"],
+                    "baseline_value": c["reference_mean"], "lower_is_better": lower, "mean_diff": c["mean_diff"],
+                    "diff_lo": c["diff_lo"], "diff_hi": c["diff_hi"], "p_holds": c["p_worse"],
+                    "n_holds": c["n_worse"], "verdict": verdict})
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="check the paper's claims on a run's results/tables")
-    ap.add_argument("tables", type=Path, help="a run's results/tables folder")
+    ap.add_argument("tables", type=Path, nargs="+", help="a run's results/tables folder; several: one per "
+                    "training seed of the same config, each claim judged over them")
     ap.add_argument("--out", type=Path, help="write the checks as CSV here")
     ap.add_argument("--depth-fraction", type=float, default=0.1)
     a = ap.parse_args(argv)
-    if not a.tables.is_dir():
-        print(f"{a.tables}: not a folder (expected a run's results/tables)", file=sys.stderr)
-        return 2
-    rows = check_claims(a.tables, a.depth_fraction)
-    for r in rows:
-        print(f"{r['verdict']:7s} {r['class']:8s} {r['test_set']:17s} {r['claim']}: {r['metric']} "
-              f"{r['method']} {r['value']:.4g} vs {r['baseline']} {r['baseline_value']:.4g}")
+    for t in a.tables:
+        if not t.is_dir():
+            print(f"{t}: not a folder (expected a run's results/tables)", file=sys.stderr)
+            return 2
+    if len(a.tables) == 1:
+        rows = check_claims(a.tables[0], a.depth_fraction)
+        for r in rows:
+            print(f"{r['verdict']:7s} {r['class']:8s} {r['test_set']:17s} {r['claim']}: {r['metric']} "
+                  f"{r['method']} {r['value']:.4g} vs {r['baseline']} {r['baseline_value']:.4g}")
+    else:
+        rows = check_claims_over_seeds(a.tables, a.depth_fraction)
+        for r in rows:
+            print(f"{r['verdict']:14s} {r['class']:8s} {r['test_set']:17s} {r['claim']}: {r['metric']} "
+                  f"{r['method']} {r['value']:.4g} vs {r['baseline']} {r['baseline_value']:.4g} over {r['n_runs']} "
+                  f"runs, difference {r['mean_diff']:+.3g} [{r['diff_lo']:+.3g}, {r['diff_hi']:+.3g}], "
+                  f"p {r['p_holds']:.3g}")
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         pd.DataFrame(rows).to_csv(a.out, index=False)
-    n = {v: sum(r["verdict"] == v for r in rows) for v in ("holds", "fails", "missing")}
-    print(f"{n['holds']} hold, {n['fails']} fail, {n['missing']} missing")
+    verdicts = ("holds", "fails", "missing") if len(a.tables) == 1 else ("holds", "fails", "not told apart", "missing")
+    n = {v: sum(r["verdict"] == v for r in rows) for v in verdicts}
+    print(", ".join(f"{n[v]} {'hold' if v == 'holds' else 'fail' if v == 'fails' else v}" for v in verdicts))
     return 0
 
 

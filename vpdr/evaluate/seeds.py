@@ -13,6 +13,8 @@ A difference is told from the noise when the interval lies wholly on one side of
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy import stats
 
@@ -56,7 +58,10 @@ def compare_over_seeds(variant: dict[int, float], reference: dict[int, float], l
     alt = "greater" if lower_is_better else "less"
     paired = stats.ttest_rel(a, b, alternative=alt)
     ci = stats.ttest_rel(a, b).confidence_interval(confidence_level=level)
-    welch = stats.ttest_ind(a, b, equal_var=False, alternative=alt)
+    with warnings.catch_warnings():
+        # one side without spread (e.g. a baseline that is the same on every seed) is fine for Welch
+        warnings.simplefilter("ignore", RuntimeWarning)
+        welch = stats.ttest_ind(a, b, equal_var=False, alternative=alt)
     lo, hi = float(ci.low), float(ci.high)
     if sign * lo > 0 and sign * hi > 0:
         verdict = "worse"

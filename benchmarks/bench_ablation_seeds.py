@@ -11,7 +11,8 @@ Reads the bench's VpDR-Net rows whose ``setting`` is ``<prefix><variant>_seed<n>
 ``full_noprob``, ``full_nodepth``, ``noaug``: learn_bench.sh's ablation runs) and writes one row per
 ablation and metric: the per-seed differences from the full model of the same seed, their mean and
 90% Student-t interval, the one-sided p that the ablation is worse (paired; Welch's unpaired beside
-it) and a verdict (:func:`vpdr.evaluate.seeds.compare_over_seeds`).
+it), ``q_worse`` (p adjusted for the number of rows compared at once, Benjamini-Hochberg) and a
+verdict (:func:`vpdr.evaluate.seeds.compare_over_seeds`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ import re
 import sys
 from pathlib import Path
 
+import numpy as np
 from _bench import write_csv
+from scipy import stats
 
 from vpdr.evaluate.seeds import compare_over_seeds
 
@@ -90,9 +93,19 @@ def main(argv=None) -> int:
                 continue
             c = compare_over_seeds(table[v][k], table["full"][k], lower_is_better=True, level=a.level)
             out.append({"category": a.category, "prefix": a.prefix, "ablation": name, "metric": k, **c})
-            print(f"{name:8s} {k:30s} n={c['n_seeds']} full {c['reference_mean']:6.2f} {name} "
-                  f"{c['variant_mean']:6.2f} diff {c['mean_diff']:+6.2f} [{c['diff_lo']:+.2f}, {c['diff_hi']:+.2f}] "
-                  f"p {c['p_worse']:.3f} (Welch {c['p_worse_welch']:.3f}) worse on {c['n_worse']}: {c['verdict']}")
+    # many comparisons at once: about one in twenty "worse" at p < 0.05 comes by chance; q is the
+    # Benjamini-Hochberg adjusted p over this call's rows (scipy)
+    ok = [i for i, r in enumerate(out) if np.isfinite(r["p_worse"])]
+    q = stats.false_discovery_control([out[i]["p_worse"] for i in ok]) if ok else []
+    for r in out:
+        r["q_worse"] = float("nan")
+    for i, v in zip(ok, q, strict=True):
+        out[i]["q_worse"] = float(v)
+    for c in out:
+        print(f"{c['ablation']:8s} {c['metric']:30s} n={c['n_seeds']} full {c['reference_mean']:6.2f} {c['ablation']} "
+              f"{c['variant_mean']:6.2f} diff {c['mean_diff']:+6.2f} [{c['diff_lo']:+.2f}, {c['diff_hi']:+.2f}] "
+              f"p {c['p_worse']:.3f} (q {c['q_worse']:.3f}, Welch {c['p_worse_welch']:.3f}) worse on {c['n_worse']}: "
+              f"{c['verdict']}")
     write_csv(a.out, out)
     print(f"wrote {a.out}")
     return 0

@@ -45,4 +45,6 @@ def test_unpaired_seeds_and_no_spread():
     assert c["n_seeds"] == 1 and c["verdict"] == "too few seeds" and np.isnan(c["diff_lo"])
     # the same difference on every seed: exact, no t statistic
     c = compare_over_seeds({0: 12.0, 1: 14.0}, {0: 10.0, 1: 12.0})
-    assert (c["diff_lo"], c["diff_hi"], c["verdict"]) == (2.0, 2.0, "worse")
+    assert (c["diff_lo"], c["diff_hi"], c["verdict"], c["p_worse"]) == (2.0, 2.0, "worse", 0.0)
+    # Welch still compares the two groups: means 13 and 11, each sd sqrt(2): t = 2 / sqrt(2) on 2 df
+    assert c["p_worse_welch"] == pytest.approx(stats.t.sf(np.sqrt(2), 2), rel=1e-6)

@@ -50,18 +50,18 @@ def compare_over_seeds(variant: dict[int, float], reference: dict[int, float], l
     if len(seeds) < 2:
         return {**out, "diff_lo": float("nan"), "diff_hi": float("nan"), "p_worse": float("nan"),
                 "p_worse_welch": float("nan"), "verdict": "too few seeds"}
-    if np.ptp(d) == 0:  # no spread at all: the t statistic is undefined, the difference is exact
-        lo = hi = float(d[0])
-        p = 0.0 if sign * d[0] > 0 else 1.0
-        verdict = "worse" if sign * d[0] > 0 else "better" if sign * d[0] < 0 else "not told apart"
-        return {**out, "diff_lo": lo, "diff_hi": hi, "p_worse": p, "p_worse_welch": p, "verdict": verdict}
     alt = "greater" if lower_is_better else "less"
-    paired = stats.ttest_rel(a, b, alternative=alt)
-    ci = stats.ttest_rel(a, b).confidence_interval(confidence_level=level)
     with warnings.catch_warnings():
         # one side without spread (e.g. a baseline that is the same on every seed) is fine for Welch
         warnings.simplefilter("ignore", RuntimeWarning)
-        welch = stats.ttest_ind(a, b, equal_var=False, alternative=alt)
+        p_welch = float(stats.ttest_ind(a, b, equal_var=False, alternative=alt).pvalue)
+    if np.ptp(d) == 0:  # the same difference on every seed: no t statistic, the difference is exact
+        lo = hi = float(d[0])
+        verdict = "worse" if sign * d[0] > 0 else "better" if sign * d[0] < 0 else "not told apart"
+        p = {"worse": 0.0, "better": 1.0}.get(verdict, 0.5)
+        return {**out, "diff_lo": lo, "diff_hi": hi, "p_worse": p, "p_worse_welch": p_welch, "verdict": verdict}
+    p_paired = float(stats.ttest_rel(a, b, alternative=alt).pvalue)
+    ci = stats.ttest_rel(a, b).confidence_interval(confidence_level=level)
     lo, hi = float(ci.low), float(ci.high)
     if sign * lo > 0 and sign * hi > 0:
         verdict = "worse"
@@ -69,5 +69,5 @@ def compare_over_seeds(variant: dict[int, float], reference: dict[int, float], l
         verdict = "better"
     else:
         verdict = "not told apart"
-    return {**out, "diff_lo": lo, "diff_hi": hi, "p_worse": float(paired.pvalue),
-            "p_worse_welch": float(welch.pvalue), "verdict": verdict}
+    return {**out, "diff_lo": lo, "diff_hi": hi, "p_worse": p_paired, "p_worse_welch": p_welch,
+            "verdict": verdict}

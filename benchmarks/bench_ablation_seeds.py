@@ -9,10 +9,11 @@ Run from the repository root::
 
 Reads the bench's VpDR-Net rows whose ``setting`` is ``<prefix><variant>_seed<n>`` (variant ``full``,
 ``full_noprob``, ``full_nodepth``, ``noaug``: learn_bench.sh's ablation runs) and writes one row per
-ablation and metric: the per-seed differences from the full model of the same seed, their mean and
-90% Student-t interval, the one-sided p that the ablation is worse (paired; Welch's unpaired beside
-it), ``q_worse`` (p adjusted for the number of rows compared at once, Benjamini-Hochberg) and a
-verdict (:func:`vpdr.evaluate.seeds.compare_over_seeds`).
+ablation and metric (the errors, and the AP of the confidences where the rows have it): the per-seed
+differences from the full model of the same seed, their mean and 90% Student-t interval, the
+one-sided p that the ablation is worse (paired; Welch's unpaired beside it), ``q_worse`` (p adjusted
+for the number of rows compared at once, Benjamini-Hochberg) and a verdict
+(:func:`vpdr.evaluate.seeds.compare_over_seeds`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,10 @@ from scipy import stats
 from vpdr.evaluate.seeds import compare_over_seeds
 
 VARIANTS = {"full_noprob": "NoProb", "full_nodepth": "NoDepth", "noaug": "NoAug"}
-METRICS = ("single_image_e_R", "validation_single_image_e_R", "cross_sequence_e_R_rel", "single_image_e_C_rel")
+# metric: lower is better (errors) or not (AP: do the confidences rank the answers?)
+METRICS = {"single_image_e_R": True, "validation_single_image_e_R": True, "cross_sequence_e_R_rel": True,
+           "single_image_e_C_rel": True, "single_image_AP_eR": False, "single_image_AP_eC": False,
+           "validation_AP_eR": False, "validation_AP_eC": False}
 
 
 def seed_table(rows: list[dict], prefix: str, category: str,
@@ -91,8 +95,9 @@ def main(argv=None) -> int:
         for k in METRICS:
             if v not in table or k not in table[v] or k not in table["full"]:
                 continue
-            c = compare_over_seeds(table[v][k], table["full"][k], lower_is_better=True, level=a.level)
-            out.append({"category": a.category, "prefix": a.prefix, "ablation": name, "metric": k, **c})
+            c = compare_over_seeds(table[v][k], table["full"][k], lower_is_better=METRICS[k], level=a.level)
+            out.append({"category": a.category, "prefix": a.prefix, "ablation": name, "metric": k,
+                        "lower_is_better": METRICS[k], **c})
     # many comparisons at once: about one in twenty "worse" at p < 0.05 comes by chance; q is the
     # Benjamini-Hochberg adjusted p over this call's rows (scipy)
     ok = [i for i, r in enumerate(out) if np.isfinite(r["p_worse"])]

@@ -48,6 +48,14 @@ training views were):
 - ``single_image_e_R_identity``: every test image scored with no T_G at all. Only meaningful for
   ``vpnet_supervised``, which is trained in the generator's frame: it is that network's own error,
   with nothing of the fit in it;
+- ``single_image_AP_eR``, ``single_image_AP_eC``: do the confidences rank the single images? AP
+  (the posest table's: "accurate" is e_R < 30 deg, e_C < 0.25 x the median camera distance) with the
+  images ranked by ``confidence``: ``sigma`` (VpDR-Net's -sigma_R / -sigma_T), ``random`` (seeded
+  uniform scores: the paper's NoProb rows, whose sigma heads were never trained; read from the
+  checkpoint's ``prob``, or ``--vpdr-confidence``) or ``bins`` (VPNet's arg-max bin probability);
+  ``single_image_accurate_R`` / ``_C`` the share of accurate images, what random scores reach on
+  average (AP above it is the ranking's own); ``validation_AP_eR`` (``_eC``, ``validation_accurate_*``)
+  the same on the validation images (twice as many scored);
 - ``*_ci90``: bootstrap 90% interval of those medians (differences inside it are noise).
 """
 
@@ -66,10 +74,16 @@ from _bench import other_settings, write_csv  # benchmarks/ is on sys.path when 
 from vpdr.config import from_dict
 from vpdr.evaluate.diagnose import edited_images
 from vpdr.evaluate.predictions import vpdr_outputs, vpnet_outputs
-from vpdr.evaluate.run import absolute_errors, checkpoint_views, load_vpdr, load_vpnet
+from vpdr.evaluate.run import EvalConfig, absolute_errors, checkpoint_views, load_vpdr, load_vpnet
 from vpdr.evaluate.testsets import as_training_views, load_heldout_sequences, load_single_image
 from vpdr.geometry import geodesic_angle
-from vpdr.metrics.pose import absolute_pose_errors, fit_global_similarity, median_camera_distance, relative_pose_errors
+from vpdr.metrics.pose import (
+    absolute_pose_errors,
+    average_precision,
+    fit_global_similarity,
+    median_camera_distance,
+    relative_pose_errors,
+)
 from vpdr.synth import SynthConfig, generate_testset
 from vpdr.train import load_checkpoint
 
@@ -81,7 +95,10 @@ COLUMNS = ["category", "method", "setting", "single_image_e_R", "heldout_e_R", "
            "single_image_e_R_ci90", "validation_single_image_e_R_ci90", "n_validation_images",
            "heldout_e_R_loso", "heldout_object_removed_e_R", "object_removed_blind_p", "single_image_e_C",
            "single_image_e_C_rel", "single_image_e_R_val_fit", "single_image_e_R_val_fit_ci90",
-           "flip_rate_val_fit", "single_image_e_R_identity"]
+           "flip_rate_val_fit", "single_image_e_R_identity", "confidence", "single_image_AP_eR",
+           "single_image_AP_eC", "single_image_accurate_R", "single_image_accurate_C", "validation_AP_eR",
+           "validation_AP_eC", "validation_accurate_R", "validation_accurate_C"]
+CONFIDENCES = ("auto", "sigma", "random")
 BLIND_DRAWS = 1000
 
 
@@ -138,8 +155,31 @@ def checkpoint_path(workdir: Path, category: str, method: str, vpdr: Path | None
 
 def predict(method: str, model, images: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Predicted world-to-camera R (N, 3, 3), T (N, 3) (network units) for test images (N, H, W, 3)."""
-    p = vpdr_outputs(model, images, K, with_clouds=False) if method == "vpdr" else vpnet_outputs(model, images, K)
-    return p["R"].astype(np.float64), p["T"].astype(np.float64)
+    return predict_with_confidence(method, model, images, K)[:2]
+
+
+def predict_with_confidence(method: str, model, images: np.ndarray, K: np.ndarray):
+    """R (N, 3, 3), T (N, 3) as :func:`predict`, and the network's own confidences of R and of T
+    (N,) each: -sigma_R, -sigma_T for VpDR-Net, the arg-max bin probability (both) for VPNet."""
+    if method == "vpdr":
+        p = vpdr_outputs(model, images, K, with_clouds=False)
+        conf_R, conf_T = -p["sigma_R"], -p["sigma_T"]
+    else:
+        p = vpnet_outputs(model, images, K)
+        conf_R = conf_T = p["confidence"]
+    return p["R"].astype(np.float64), p["T"].astype(np.float64), conf_R, conf_T
+
+
+def confidence_kind(method: str, checkpoint: dict | None, choice: str = "auto") -> str:
+    """Which confidences rank a method's answers: ``bins`` (VPNet), else ``choice``, where ``auto``
+    is ``random`` for a VpDR-Net checkpoint trained without the probabilistic losses (``prob``
+    False; the paper scores NoProb with random confidences) and ``sigma`` otherwise (checkpoints
+    written before ``prob`` was recorded count as trained with it: say ``random`` for those)."""
+    if method != "vpdr":
+        return "bins"
+    if choice != "auto":
+        return choice
+    return "random" if checkpoint is not None and checkpoint.get("prob") is False else "sigma"
 
 
 def blind_medians(ts, metric: bool, n: int = BLIND_DRAWS, seed: int = 0) -> np.ndarray:
@@ -163,7 +203,8 @@ def cross_sequence_pairs(group: np.ndarray, max_pairs: int, rng: np.random.Gener
 
 def category_rows(workdir: Path, category: str, setting: str, frames: int, seed: int,
                   n_train: int | None = None, metric: bool | None = None, n_validation: int = 20,
-                  n_validation_images: int = 200, methods=METHODS, vpdr_checkpoint: Path | None = None) -> list[dict]:
+                  n_validation_images: int = 200, methods=METHODS, vpdr_checkpoint: Path | None = None,
+                  vpdr_confidence: str = "auto") -> list[dict]:
     synth = workdir / "resources" / "synth" / category
     single = load_single_image(synth / "testset")
     ckpts = {m: checkpoint_path(workdir, category, m, vpdr_checkpoint) for m in methods}
@@ -172,6 +213,7 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         raise ValueError(f"{workdir}/results/models/{category}: no checkpoint of {methods} (run the DAG first)")
     names = sorted(p.name for p in (synth / "sequences").iterdir())
     vpdr_ckpt = checkpoint_path(workdir, category, "vpdr", vpdr_checkpoint)
+    ck = None
     if vpdr_ckpt.exists():  # VpDR-Net checkpoints name their training sequences; VPNet's do not
         ck = load_checkpoint(vpdr_ckpt)
         trained = {s.split("/", 1)[1] for s in ck["sequences"]}
@@ -189,13 +231,20 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
     kinds = sorted(p.name for p in (workdir / "results" / "stores").iterdir() if (p / category).is_dir())
     stores = "+".join(kinds)  # oracle (the generator's cameras in a random gauge) or recon
     blind = blind_medians(single, metric, seed=seed)
+    ap_cfg = EvalConfig()  # the posest table's "accurate"
+    t_single = single.test
+    dist = median_camera_distance(single.R[t_single], single.T[t_single])
     rows = []
     for method, path in ckpts.items():
         model = load_vpdr(path) if method == "vpdr" else load_vpnet(path)
         c = model.config
         ts_held = as_training_views(held, views, c.height, c.width)
-        R, T = predict(method, model, single.images, single.K)
+        R, T, conf_R, conf_T = predict_with_confidence(method, model, single.images, single.K)
         e_single, e_C_single, _ = absolute_errors(single, R, T, metric)
+        kind = confidence_kind(method, ck, vpdr_confidence)
+        if kind == "random":
+            conf_R = conf_T = np.random.default_rng(seed).uniform(size=len(R))
+        acc_R, acc_C = e_single < ap_cfg.ap_rotation_deg, e_C_single < ap_cfg.ap_centre * dist
         Rh, Th = predict(method, model, ts_held.images, ts_held.K)
         e_held = absolute_errors(ts_held, Rh, Th, metric)[0]
         t = ts_held.test
@@ -205,8 +254,12 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         imgs_h, K_h = edited_images(ts_held, "object box removed")
         Rhr, Thr = predict(method, model, imgs_h, K_h)
         e_held_removed = absolute_errors(dataclasses.replace(ts_held, images=imgs_h, K=K_h), Rhr, Thr, metric)[0]
-        Rv, Tv = predict(method, model, val.images, val.K)
-        e_val = absolute_errors(val, Rv, Tv, metric)[0]
+        Rv, Tv, conf_Rv, conf_Tv = predict_with_confidence(method, model, val.images, val.K)
+        e_val, e_C_val, _ = absolute_errors(val, Rv, Tv, metric)
+        if kind == "random":
+            conf_Rv = conf_Tv = np.random.default_rng(seed + 1).uniform(size=len(Rv))
+        dist_val = median_camera_distance(val.R[val.test], val.T[val.test])
+        acc_Rv, acc_Cv = e_val < ap_cfg.ap_rotation_deg, e_C_val < ap_cfg.ap_centre * dist_val
         tg_val = fit_global_similarity(val.R, val.T, Rv, Tv, with_scale=not metric)
         e_val_fit = absolute_pose_errors(single.R, single.T, R, T, tg_val)[0]
         e_identity = np.degrees(geodesic_angle(R, single.R))
@@ -233,6 +286,12 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
             "single_image_e_R_val_fit_ci90": median_ci90(e_val_fit, seed),
             "flip_rate_val_fit": float(np.mean(e_val_fit > FLIP_DEG)),
             "single_image_e_R_identity": float(np.median(e_identity)),
+            "confidence": kind, "single_image_AP_eR": average_precision(conf_R[t_single], acc_R),
+            "single_image_AP_eC": average_precision(conf_T[t_single], acc_C),
+            "single_image_accurate_R": float(acc_R.mean()), "single_image_accurate_C": float(acc_C.mean()),
+            "validation_AP_eR": average_precision(conf_Rv[val.test], acc_Rv),
+            "validation_AP_eC": average_precision(conf_Tv[val.test], acc_Cv),
+            "validation_accurate_R": float(acc_Rv.mean()), "validation_accurate_C": float(acc_Cv.mean()),
         })
         print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
               flush=True)
@@ -274,6 +333,8 @@ def main(argv=None) -> None:
                     "the alignment T_G, half are scored)")
     ap.add_argument("--vpdr-checkpoint", type=Path, help="score this VpDR-Net checkpoint instead of the DAG's "
                     "(one category; e.g. a bench_stage1_levers.py run's levers/<setting>/stage1.pt)")
+    ap.add_argument("--vpdr-confidence", choices=CONFIDENCES, default="auto", help="what ranks VpDR-Net's "
+                    "answers for AP: its sigmas, or random scores (NoProb); auto: the checkpoint's 'prob'")
     a = ap.parse_args(argv)
     if a.vpdr_checkpoint is not None and len(a.categories) != 1:
         ap.error("--vpdr-checkpoint scores one category: name it with --categories")
@@ -281,7 +342,7 @@ def main(argv=None) -> None:
     for cat in a.categories:
         rows += category_rows(a.workdir, cat, a.setting, a.frames, a.seed, a.n_train,
                               None if a.metric is None else bool(a.metric), a.validation_instances,
-                              a.validation_images, tuple(a.methods), a.vpdr_checkpoint)
+                              a.validation_images, tuple(a.methods), a.vpdr_checkpoint, a.vpdr_confidence)
     # read at the end: a run started meanwhile on the same --out keeps its rows
     write_csv(a.out, (other_settings(a.out, a.setting, a.methods) if a.append else []) + rows, COLUMNS)
 

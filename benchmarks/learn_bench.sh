@@ -540,9 +540,14 @@ asym_ablations() {  # asym_ablations SEED: the four settings trained with run se
         [ "$n$s" = full1 ] && continue
         OMP_NUM_THREADS=1 "${ASYM[@]}" --set "${SET[@]}" --seed "$s" --setting "car_asym_${n}_seed$s"
     done
+    asym_score "$s"
+}
+asym_score() {  # asym_score SEED: score the four runs (NoProb's AP with random confidences, as the paper)
+    local s=$1 n C
     for n in full full_noprob full_nodepth noaug; do
+        C=(); [ $n = full_noprob ] && C=(--vpdr-confidence random)
         python_bench --workdir "$RUNS/car_asym" --setting "no_scene_cues_car_asym_ablation_${n}_seed$s" \
-            --methods vpdr --vpdr-checkpoint "$RUNS/car_asym/levers/car_asym_${n}_seed$s/stage1.pt"
+            --methods vpdr --vpdr-checkpoint "$RUNS/car_asym/levers/car_asym_${n}_seed$s/stage1.pt" "${C[@]}"
     done
 }
 for s in 0 1; do asym_ablations $s; done
@@ -597,3 +602,10 @@ for s in 2 3 4; do asym_ablations $s; done
     noaug:1=no_scene_cues_ablation_plus_jitters_seed1 noaug:2=no_scene_cues_ablation_plus_jitters_seed2 \
     full_nodepth:0=no_scene_cues_ablation_full_nodepth full_noprob:0=no_scene_cues_ablation_full_noprob \
     --out "${REC}ablation_seeds_car.csv"
+# 29. run seeds 5, 6 and 7 of the same ablations (eight in all: what step 28's spread asks for), every
+#     ablation run of seeds 0-4 scored again with the AP columns (the same protocol: the other columns
+#     come out the same), and the paired comparison over the eight seeds, AP of the confidences included
+for s in 5 6 7; do asym_ablations $s; done
+for s in 0 1 2 3 4; do asym_score $s; done
+.venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_car_asym_ablation_ \
+    --category car --out "${REC}ablation_seeds_car_asym.csv"

@@ -5,8 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
+from vpdr.augment import AugmentConfig
 from vpdr.models import ModelConfig, VpDRNet
-from vpdr.train import CheckpointError, load_checkpoint, load_model, save_checkpoint
+from vpdr.train import CheckpointError, load_checkpoint, load_model, save_checkpoint, train_stage1
 from vpdr.train.config import TrainConfig
 
 
@@ -17,11 +18,29 @@ def test_trained_checkpoints_load_weights_only(trained):
         assert ck["model_config"] == trained["model_cfg"].to_dict()
         assert ck["step"] == (trained["cfg"].steps if key == "stage1" else trained["cfg"].steps_stage2)
         assert "car/seq000" in ck["scale"]["scales"]
+        assert ck["prob"] is True  # stage 2 keeps what stage 1 was trained with
         net = VpDRNet(ModelConfig.from_dict(ck["model_config"]))
         net.load_state_dict(ck["model"])  # strict: every tensor present and shaped right
         assert sorted(ck) == sorted(load_checkpoint(trained[key]))
     # no resume file is left once a stage has finished
     assert not list(trained["dir"].glob("*.resume.pt"))
+
+
+def test_noprob_checkpoint_says_its_sigmas_were_not_trained(toy_data, tmp_path):
+    # the bench ranks a NoProb network's answers by random scores (as the paper), not by its sigma
+    # heads, which no loss reached; it can only tell from the checkpoint
+    store, _ = toy_data
+    small = ModelConfig(height=30, width=40, base_width=8, hc_channels=16, vp_channels=(16, 16, 16),
+                        depth_channels=(8, 8), pcl_branch=False)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        out = train_stage1([store], tmp_path / "noprob.pt", small,
+                           TrainConfig(steps=3, batch_size=2, log_every=1, prob=False), AugmentConfig(), seed=0)
+    finally:
+        torch.set_num_threads(threads)
+    ck = load_checkpoint(out)
+    assert ck["prob"] is False and ck["step"] == 3
 
 
 def test_checkpoint_of_another_config_is_refused_by_name(trained):

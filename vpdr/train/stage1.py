@@ -311,7 +311,9 @@ def train_stage1(stores, out_path, model_cfg: ModelConfig, cfg: TrainConfig,
         "metric": [bool(m) for m in data.metric], "input": input_views(views),
         "K_train": training_intrinsics(stores, model_cfg.height, model_cfg.width, data),
         "train_e_R_rel_deg": e_R, "train_winding": turns, "seconds": time.perf_counter() - t0, "seed": seed,
-        "restarts": restarts})
+        "restarts": restarts,
+        # False: sigma_R / sigma_T were never trained (NoProb), so they are no confidence to rank by
+        "prob": bool(cfg.prob)})
     resumable.remove()
     for k in range(len(restarts)):
         restart_paths(out_path, log_csv, k)[0].unlink(missing_ok=True)

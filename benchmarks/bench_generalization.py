@@ -74,7 +74,7 @@ from _bench import other_settings, write_csv  # benchmarks/ is on sys.path when 
 from vpdr.config import from_dict
 from vpdr.evaluate.diagnose import edited_images
 from vpdr.evaluate.predictions import vpdr_outputs, vpnet_outputs
-from vpdr.evaluate.run import EvalConfig, absolute_errors, checkpoint_views, load_vpdr, load_vpnet
+from vpdr.evaluate.run import EvalConfig, absolute_errors, checkpoint_views, load_vpdr, load_vpnet, sigmas_trained
 from vpdr.evaluate.testsets import as_training_views, load_heldout_sequences, load_single_image
 from vpdr.geometry import geodesic_angle
 from vpdr.metrics.pose import (
@@ -179,7 +179,7 @@ def confidence_kind(method: str, checkpoint: dict | None, choice: str = "auto") 
         return "bins"
     if choice != "auto":
         return choice
-    return "random" if checkpoint is not None and checkpoint.get("prob") is False else "sigma"
+    return "random" if checkpoint is not None and not sigmas_trained(checkpoint) else "sigma"
 
 
 def blind_medians(ts, metric: bool, n: int = BLIND_DRAWS, seed: int = 0) -> np.ndarray:

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from vpdr.augment import AugmentConfig
+from vpdr.evaluate.run import sigmas_trained
 from vpdr.models import ModelConfig, VpDRNet
 from vpdr.train import CheckpointError, load_checkpoint, load_model, save_checkpoint, train_stage1
 from vpdr.train.config import TrainConfig
@@ -41,6 +42,8 @@ def test_noprob_checkpoint_says_its_sigmas_were_not_trained(toy_data, tmp_path):
         torch.set_num_threads(threads)
     ck = load_checkpoint(out)
     assert ck["prob"] is False and ck["step"] == 3
+    assert not sigmas_trained(ck)
+    assert sigmas_trained({**ck, "prob": True}) and sigmas_trained({k: v for k, v in ck.items() if k != "prob"})
 
 
 def test_checkpoint_of_another_config_is_refused_by_name(trained):

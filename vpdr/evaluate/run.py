@@ -143,6 +143,15 @@ def load_vpdr(path) -> VpDRNet:
     return load_model(path)[0].eval()
 
 
+def sigmas_trained(checkpoint: dict) -> bool:
+    """Whether a VpDR-Net checkpoint's sigma_R / sigma_T were trained, so rank its answers (AP).
+
+    False for ``train.prob: false`` (the paper's NoProb, scored with random confidences instead);
+    checkpoints written before stage 1 recorded ``prob`` count as trained.
+    """
+    return checkpoint.get("prob", True) is not False
+
+
 def load_vpnet(path) -> VPNet:
     """A VPNet checkpoint (aligned or supervised) in eval mode."""
     from vpdr.train import load_checkpoint
@@ -229,6 +238,10 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
     vp_models = {k: load_vpdr(v) for k, v in checkpoints.items()
                  if k in ("vpdr", "noprob", "nodepth", "noaug", "chamfer")}
     untrained_cfg = (vp_models.get("vpdr") or next(iter(vp_models.values()))).config if vp_models else ModelConfig()
+    from vpdr.train import load_checkpoint  # here: vpdr.train imports this module's package
+
+    # NoProb, and any variant trained with train.prob: false: its sigma heads met no loss
+    random_conf = {k for k in vp_models if k == "noprob" or not sigmas_trained(load_checkpoint(checkpoints[k]))}
     views = checkpoint_views(checkpoints)
     size = (untrained_cfg.height, untrained_cfg.width)
     testsets = [as_training_views(ts, views, *size) for ts in testsets]
@@ -251,7 +264,7 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
         rows = []
         ts_metric = metric and ts.units == "metres"  # a Pascal3D+ / CO3D test set: T_G with a scale
         for k, p in preds.items():
-            confR, confC = (-p["sigma_R"], -p["sigma_T"]) if k != "noprob" else (rand, rand)
+            confR, confC = (-p["sigma_R"], -p["sigma_T"]) if k not in random_conf else (rand, rand)
             rows.append((k, pose_metrics(ts, p["R"], p["T"], confR, confC, ts_metric, cfg)))
         for k in ("vpnet_aligned", "vpnet_supervised"):
             if k in checkpoints:

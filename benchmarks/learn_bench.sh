@@ -604,7 +604,8 @@ for s in 2 3 4; do asym_ablations $s; done
     --out "${REC}ablation_seeds_car.csv"
 # 29. run seeds 5, 6 and 7 of the same ablations (eight in all: what step 28's spread asks for), every
 #     ablation run of seeds 0-4 scored again with the AP columns (the same protocol: the other columns
-#     come out the same), and the paired comparison over the eight seeds, AP of the confidences included
+#     agree to 1e-5 deg, float32 sums with another thread count; recorded: the AP columns merged into
+#     the earlier rows), and the paired comparison over the eight seeds, AP of the confidences included
 for s in 5 6 7; do asym_ablations $s; done
 for s in 0 1 2 3 4; do asym_score $s; done
 .venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_car_asym_ablation_ \

@@ -74,16 +74,18 @@ from _bench import other_settings, write_csv  # benchmarks/ is on sys.path when 
 from vpdr.config import from_dict
 from vpdr.evaluate.diagnose import edited_images
 from vpdr.evaluate.predictions import vpdr_outputs, vpnet_outputs
-from vpdr.evaluate.run import EvalConfig, absolute_errors, checkpoint_views, load_vpdr, load_vpnet, sigmas_trained
+from vpdr.evaluate.run import (
+    EvalConfig,
+    absolute_errors,
+    checkpoint_views,
+    confidence_ap,
+    load_vpdr,
+    load_vpnet,
+    sigmas_trained,
+)
 from vpdr.evaluate.testsets import as_training_views, load_heldout_sequences, load_single_image
 from vpdr.geometry import geodesic_angle
-from vpdr.metrics.pose import (
-    absolute_pose_errors,
-    average_precision,
-    fit_global_similarity,
-    median_camera_distance,
-    relative_pose_errors,
-)
+from vpdr.metrics.pose import absolute_pose_errors, fit_global_similarity, median_camera_distance, relative_pose_errors
 from vpdr.synth import SynthConfig, generate_testset
 from vpdr.train import load_checkpoint
 
@@ -232,8 +234,6 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
     stores = "+".join(kinds)  # oracle (the generator's cameras in a random gauge) or recon
     blind = blind_medians(single, metric, seed=seed)
     ap_cfg = EvalConfig()  # the posest table's "accurate"
-    t_single = single.test
-    dist = median_camera_distance(single.R[t_single], single.T[t_single])
     rows = []
     for method, path in ckpts.items():
         model = load_vpdr(path) if method == "vpdr" else load_vpnet(path)
@@ -244,7 +244,7 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         kind = confidence_kind(method, ck, vpdr_confidence)
         if kind == "random":
             conf_R = conf_T = np.random.default_rng(seed).uniform(size=len(R))
-        acc_R, acc_C = e_single < ap_cfg.ap_rotation_deg, e_C_single < ap_cfg.ap_centre * dist
+        ap_single = confidence_ap(single, e_single, e_C_single, conf_R, conf_T, ap_cfg)
         Rh, Th = predict(method, model, ts_held.images, ts_held.K)
         e_held = absolute_errors(ts_held, Rh, Th, metric)[0]
         t = ts_held.test
@@ -258,8 +258,7 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         e_val, e_C_val, _ = absolute_errors(val, Rv, Tv, metric)
         if kind == "random":
             conf_Rv = conf_Tv = np.random.default_rng(seed + 1).uniform(size=len(Rv))
-        dist_val = median_camera_distance(val.R[val.test], val.T[val.test])
-        acc_Rv, acc_Cv = e_val < ap_cfg.ap_rotation_deg, e_C_val < ap_cfg.ap_centre * dist_val
+        ap_val = confidence_ap(val, e_val, e_C_val, conf_Rv, conf_Tv, ap_cfg)
         tg_val = fit_global_similarity(val.R, val.T, Rv, Tv, with_scale=not metric)
         e_val_fit = absolute_pose_errors(single.R, single.T, R, T, tg_val)[0]
         e_identity = np.degrees(geodesic_angle(R, single.R))
@@ -286,12 +285,8 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
             "single_image_e_R_val_fit_ci90": median_ci90(e_val_fit, seed),
             "flip_rate_val_fit": float(np.mean(e_val_fit > FLIP_DEG)),
             "single_image_e_R_identity": float(np.median(e_identity)),
-            "confidence": kind, "single_image_AP_eR": average_precision(conf_R[t_single], acc_R),
-            "single_image_AP_eC": average_precision(conf_T[t_single], acc_C),
-            "single_image_accurate_R": float(acc_R.mean()), "single_image_accurate_C": float(acc_C.mean()),
-            "validation_AP_eR": average_precision(conf_Rv[val.test], acc_Rv),
-            "validation_AP_eC": average_precision(conf_Tv[val.test], acc_Cv),
-            "validation_accurate_R": float(acc_Rv.mean()), "validation_accurate_C": float(acc_Cv.mean()),
+            "confidence": kind, **{f"single_image_{k}": v for k, v in ap_single.items()},
+            **{f"validation_{k}": v for k, v in ap_val.items()},
         })
         print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
               flush=True)

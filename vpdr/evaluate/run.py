@@ -82,6 +82,19 @@ def absolute_errors(ts: TestSet, R, T, metric: bool):
     return (*absolute_pose_errors(ts.R[t], ts.T[t], R[t], T[t], tg), tg)
 
 
+def confidence_ap(ts: TestSet, e_R, e_C, conf_R, conf_C, cfg: EvalConfig) -> dict:
+    """Do the confidences rank the answers? AP of the scored images (``ts.test``) ranked by
+    ``conf_R`` / ``conf_C`` (N,), "accurate" being e_R < ``cfg.ap_rotation_deg`` and e_C <
+    ``cfg.ap_centre`` x the median true camera distance; ``e_R``, ``e_C``: (ts.test.sum(),) as from
+    :func:`absolute_errors`. Returns ``AP_eR``, ``AP_eC`` and ``accurate_R``, ``accurate_C``: the
+    shares of accurate images, what a random ranking reaches on average."""
+    t = ts.test
+    acc_R = np.asarray(e_R) < cfg.ap_rotation_deg
+    acc_C = np.asarray(e_C) < cfg.ap_centre * median_camera_distance(ts.R[t], ts.T[t])
+    return {"AP_eR": average_precision(conf_R[t], acc_R), "AP_eC": average_precision(conf_C[t], acc_C),
+            "accurate_R": float(acc_R.mean()), "accurate_C": float(acc_C.mean())}
+
+
 def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfig) -> dict:
     """Table 1's columns for one method on one test set, and AVP (supp. B.2) for
     :data:`vpdr.metrics.pose.AVP_BINS` azimuth bins: the given boxes as detections ranked by
@@ -91,12 +104,11 @@ def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfi
     az_gt, az_pred = pascal3d_azimuth(ts.R[t]), pascal3d_azimuth(adjust_poses(R[t], T[t], tg)[0])
     pairs = _relative_pairs(ts.group[t])
     e_Rr, e_Tr = relative_pose_errors(ts.R[t], ts.T[t], R[t], T[t], pairs=pairs)
-    dist = median_camera_distance(ts.R[t], ts.T[t])
+    ap = confidence_ap(ts, e_R, e_C, conf_R, conf_C, cfg)
     return {
         "e_R": float(np.median(e_R)), "e_C": float(np.median(e_C)),
         "e_R_rel": float(np.median(e_Rr)), "e_T_rel": float(np.median(e_Tr)),
-        "AP_eR": average_precision(conf_R[t], e_R < cfg.ap_rotation_deg),
-        "AP_eC": average_precision(conf_C[t], e_C < cfg.ap_centre * dist),
+        "AP_eR": ap["AP_eR"], "AP_eC": ap["AP_eC"],
         **{f"AVP_{n}": average_viewpoint_precision(conf_R[t], az_gt, az_pred, n) for n in AVP_BINS},
         "n_images": int(t.sum()), "s_G": float(tg.s_G),
     }
@@ -235,13 +247,14 @@ def evaluate_category(category: str, modality: str, cfg: EvalConfig, seed: int, 
                                                seed))
     out = {"category": category, "modality": modality, "posest": [], "ablation": [], "completion": [],
            "depth": []}
-    vp_models = {k: load_vpdr(v) for k, v in checkpoints.items()
-                 if k in ("vpdr", "noprob", "nodepth", "noaug", "chamfer")}
-    untrained_cfg = (vp_models.get("vpdr") or next(iter(vp_models.values()))).config if vp_models else ModelConfig()
-    from vpdr.train import load_checkpoint  # here: vpdr.train imports this module's package
+    from vpdr.train import load_model  # here: vpdr.train imports this module's package
 
+    loaded = {k: load_model(v) for k, v in checkpoints.items()
+              if k in ("vpdr", "noprob", "nodepth", "noaug", "chamfer")}
+    vp_models = {k: m for k, (m, _) in loaded.items()}
     # NoProb, and any variant trained with train.prob: false: its sigma heads met no loss
-    random_conf = {k for k in vp_models if k == "noprob" or not sigmas_trained(load_checkpoint(checkpoints[k]))}
+    random_conf = {k for k, (_, ck) in loaded.items() if k == "noprob" or not sigmas_trained(ck)}
+    untrained_cfg = (vp_models.get("vpdr") or next(iter(vp_models.values()))).config if vp_models else ModelConfig()
     views = checkpoint_views(checkpoints)
     size = (untrained_cfg.height, untrained_cfg.width)
     testsets = [as_training_views(ts, views, *size) for ts in testsets]

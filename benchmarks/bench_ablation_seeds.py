@@ -35,10 +35,14 @@ VARIANTS = {"full_noprob": "NoProb", "full_nodepth": "NoDepth", "noaug": "NoAug"
 METRICS = {"single_image_e_R": True, "validation_single_image_e_R": True, "cross_sequence_e_R_rel": True,
            "single_image_e_C_rel": True, "single_image_AP_eR": False, "single_image_AP_eC": False,
            "validation_AP_eR": False, "validation_AP_eC": False}
+# --metrics rank: how well the confidences put the errors in order, beyond AP's threshold (Spearman's
+# rho; higher is better), compared as a family of its own so that the q values above keep their count
+RANK_METRICS = {"single_image_rho_R": False, "single_image_rho_C": False, "validation_rho_R": False,
+                "validation_rho_C": False}
 
 
-def seed_table(rows: list[dict], prefix: str, category: str,
-               extra: dict[str, tuple[str, int]] | None = None) -> dict[str, dict[str, dict[int, float]]]:
+def seed_table(rows: list[dict], prefix: str, category: str, extra: dict[str, tuple[str, int]] | None = None,
+               metrics: dict[str, bool] = METRICS) -> dict[str, dict[str, dict[int, float]]]:
     """{variant: {metric: {seed: value}}} from the bench's rows (VpDR-Net, one category); ``extra``
     names rows by setting that the pattern does not match: {setting: (variant, seed)}."""
     pat = re.compile(re.escape(prefix) + r"(?P<variant>[a-z_]+?)_seed(?P<seed>\d+)$")
@@ -53,7 +57,7 @@ def seed_table(rows: list[dict], prefix: str, category: str,
             variant, seed = m["variant"], int(m["seed"])
         else:
             continue
-        for k in METRICS:
+        for k in metrics:
             if r.get(k, "") != "":
                 out.setdefault(variant, {}).setdefault(k, {})[seed] = float(r[k])
     return out
@@ -78,6 +82,9 @@ def main(argv=None) -> int:
     ap.add_argument("--row", nargs="*", default=[], metavar="VARIANT:SEED=SETTING",
                     help="a row the prefix does not name, e.g. a full run scored under another setting name")
     ap.add_argument("--level", type=float, default=0.90, help="two-sided level of the interval")
+    ap.add_argument("--metrics", choices=("errors", "rank"), default="errors",
+                    help="errors: the errors and the AP of the confidences; rank: the confidences' rank "
+                    "correlation with the errors (rho), a family of its own")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/ablation_seeds.csv"))
     a = ap.parse_args(argv)
     if not a.rows.exists():
@@ -87,17 +94,18 @@ def main(argv=None) -> int:
     except ValueError as e:
         ap.error(str(e))
     with a.rows.open(newline="") as f:
-        table = seed_table(list(csv.DictReader(f)), a.prefix, a.category, extra)
+        metrics = METRICS if a.metrics == "errors" else RANK_METRICS
+        table = seed_table(list(csv.DictReader(f)), a.prefix, a.category, extra, metrics)
     if "full" not in table:
         sys.exit(f"{a.rows}: no VpDR-Net rows named {a.prefix}full_seed<n> for {a.category}; check --prefix")
     out = []
     for v, name in VARIANTS.items():
-        for k in METRICS:
+        for k in metrics:
             if v not in table or k not in table[v] or k not in table["full"]:
                 continue
-            c = compare_over_seeds(table[v][k], table["full"][k], lower_is_better=METRICS[k], level=a.level)
+            c = compare_over_seeds(table[v][k], table["full"][k], lower_is_better=metrics[k], level=a.level)
             out.append({"category": a.category, "prefix": a.prefix, "ablation": name, "metric": k,
-                        "lower_is_better": METRICS[k], **c})
+                        "lower_is_better": metrics[k], **c})
     # many comparisons at once: about one in twenty "worse" at p < 0.05 comes by chance; q is the
     # Benjamini-Hochberg adjusted p over this call's rows (scipy)
     ok = [i for i, r in enumerate(out) if np.isfinite(r["p_worse"])]

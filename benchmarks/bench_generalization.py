@@ -55,7 +55,10 @@ training views were):
   checkpoint's ``prob``, or ``--vpdr-confidence``) or ``bins`` (VPNet's arg-max bin probability);
   ``single_image_accurate_R`` / ``_C`` the share of accurate images, what random scores reach on
   average (AP above it is the ranking's own); ``validation_AP_eR`` (``_eC``, ``validation_accurate_*``)
-  the same on the validation images (twice as many scored);
+  the same on the validation images (twice as many scored); ``single_image_rho_R`` (``_C``,
+  ``validation_rho_*``): Spearman's rho of the confidence with minus the error (1: the errors in
+  the confidences' order; 0 on average for random scores), which, unlike AP, still tells a ranking
+  apart where nearly every answer is "accurate";
 - ``*_ci90``: bootstrap 90% interval of those medians (differences inside it are noise).
 """
 
@@ -99,7 +102,8 @@ COLUMNS = ["category", "method", "setting", "single_image_e_R", "heldout_e_R", "
            "single_image_e_C_rel", "single_image_e_R_val_fit", "single_image_e_R_val_fit_ci90",
            "flip_rate_val_fit", "single_image_e_R_identity", "confidence", "single_image_AP_eR",
            "single_image_AP_eC", "single_image_accurate_R", "single_image_accurate_C", "validation_AP_eR",
-           "validation_AP_eC", "validation_accurate_R", "validation_accurate_C"]
+           "validation_AP_eC", "validation_accurate_R", "validation_accurate_C", "single_image_rho_R",
+           "single_image_rho_C", "validation_rho_R", "validation_rho_C"]
 CONFIDENCES = ("auto", "sigma", "random")
 BLIND_DRAWS = 1000
 

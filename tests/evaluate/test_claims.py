@@ -14,7 +14,9 @@ def _write(d, name, rows):
 
 def _tables(d):
     p = {"class": "car", "test_set": "heldout-sequences"}
-    _write(d, "posest.csv", [{**p, "method": "VpDR-Net", "e_R": 20.0, "e_C": 0.5},
+    # AP_eR above the share of accurate answers (a random ranking's AP), AP_eC below its share
+    _write(d, "posest.csv", [{**p, "method": "VpDR-Net", "e_R": 20.0, "e_C": 0.5, "AP_eR": 0.9, "AP_eC": 0.5,
+                              "accurate_R": 0.8, "accurate_C": 0.6},
                              {**p, "method": "VPNet + aligned", "e_R": 30.0, "e_C": 0.4}])
     _write(d, "ablation.csv", [{**p, "method": "VpDR-Net", "e_R": 20.0, "AP_eR": 0.6},
                                {**p, "method": "VpDR-Net-NoProb", "e_R": 25.0, "AP_eR": 0.3},
@@ -34,6 +36,12 @@ def test_each_ordering_is_judged_from_the_numbers(tmp_path):
     assert v[("NoProb is worse than the full model", "e_R", "VpDR-Net-NoProb", "VpDR-Net")] == "holds"
     assert v[("NoDepth is worse than the full model", "e_R", "VpDR-Net-NoDepth", "VpDR-Net")] == "fails"
     assert v[("NoAug is worse than the full model", "e_R", "VpDR-Net-NoAug", "VpDR-Net")] == "missing"
+    # AP is higher-is-better: a lower AP than the full model's is the ablation being worse
+    assert v[("NoProb is worse than the full model", "AP_eR", "VpDR-Net-NoProb", "VpDR-Net")] == "holds"
+    assert v[("NoDepth is worse than the full model", "AP_eR", "VpDR-Net-NoDepth", "VpDR-Net")] == "holds"
+    ranks = "VpDR-Net's confidence ranks its answers"
+    assert v[(ranks, "AP_eR", "VpDR-Net", "random ranking")] == "holds"
+    assert v[(ranks, "AP_eC", "VpDR-Net", "random ranking")] == "fails"
     assert v[("VpDR-Net completion beats retrieval", "mVIoU", "VpDR-Net", "Aubry et al. (retrieval)")] == "holds"
     assert v[("VpDR-Net completion beats retrieval", "mD_pcl", "VpDR-Net", "Aubry et al. (retrieval)")] == "holds"
     depth = "confident depth is more accurate (RMS at 0.10)"
@@ -45,8 +53,8 @@ def test_cli_writes_the_checks_and_rejects_a_missing_folder(tmp_path, capsys):
     _tables(tmp_path)
     assert main([str(tmp_path), "--out", str(tmp_path / "claims.csv")]) == 0
     out = pd.read_csv(tmp_path / "claims.csv")
-    assert len(out) == 9 and set(out["verdict"]) == {"holds", "fails", "missing"}
-    assert "5 hold, 3 fail, 1 missing" in capsys.readouterr().out
+    assert len(out) == 14 and set(out["verdict"]) == {"holds", "fails", "missing"}
+    assert "8 hold, 4 fail, 2 missing" in capsys.readouterr().out
     assert main([str(tmp_path / "nope")]) == 2
     assert "not a folder" in capsys.readouterr().err
 
@@ -79,3 +87,26 @@ def test_claims_over_seeds_are_judged_on_the_per_run_differences(tmp_path, capsy
     assert main([str(p) for p in runs] + ["--out", str(tmp_path / "claims.csv")]) == 0
     assert "2 hold, 1 fail, 1 not told apart, 1 missing" in capsys.readouterr().out
     assert len(pd.read_csv(tmp_path / "claims.csv")) == 5
+
+
+def test_the_confidence_claims_over_seeds(tmp_path):
+    # full's AP_eR 0.05-0.07 above its share of accurate answers on every run; NoProb's AP (random
+    # scores) 0.04-0.08 below full's: both told apart although the runs' APs differ by more
+    runs = []
+    for k, (ap, share, ap_noprob) in enumerate([(0.95, 0.90, 0.89), (0.80, 0.74, 0.74), (0.62, 0.55, 0.58)]):
+        d = tmp_path / f"s{k}"
+        d.mkdir()
+        p = {"class": "car", "test_set": "heldout-sequences"}
+        _write(d, "posest.csv", [{**p, "method": "VpDR-Net", "e_R": 10.0, "e_C": 0.5, "AP_eR": ap, "AP_eC": 0.5,
+                                  "accurate_R": share, "accurate_C": 0.5}])
+        _write(d, "ablation.csv", [{**p, "method": "VpDR-Net", "e_R": 10.0, "AP_eR": ap},
+                                   {**p, "method": "VpDR-Net-NoProb", "e_R": 11.0 + k, "AP_eR": ap_noprob}])
+        runs.append(d)
+    v = {(r["claim"], r["metric"], r["method"]): r for r in check_claims_over_seeds(runs)}
+    r = v[("VpDR-Net's confidence ranks its answers", "AP_eR", "VpDR-Net")]
+    assert r["verdict"] == "holds" and r["n_holds"] == 3 and r["mean_diff"] == pytest.approx(0.06, abs=1e-9)
+    # AP_eC equal to its share on every run: no ranking at all, and no spread to test it with
+    assert v[("VpDR-Net's confidence ranks its answers", "AP_eC", "VpDR-Net")]["verdict"] != "holds"
+    r = v[("NoProb is worse than the full model", "AP_eR", "VpDR-Net-NoProb")]
+    assert r["verdict"] == "holds" and r["mean_diff"] == pytest.approx(-0.0533, abs=1e-3)
+    assert v[("NoProb is worse than the full model", "e_R", "VpDR-Net-NoProb")]["verdict"] == "holds"

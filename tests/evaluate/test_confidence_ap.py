@@ -28,3 +28,10 @@ def test_confidence_ap_ranks_only_the_scored_images():
     # e_C in confidence order (0.9, 0.8, 0.2, 0.1): 1 1 1 0 -> every hit before the miss
     assert ap["AP_eC"] == pytest.approx(1.0)
     assert (ap["accurate_R"], ap["accurate_C"]) == (0.5, 0.75)
+    # ranks of the confidences 4 3 1 2; of minus e_R 4 2 3 1 (sum of squared differences 6): rho
+    # 1 - 6 * 6 / (4 * 15); minus e_C ranks as the confidences do: 1
+    assert ap["rho_R"] == pytest.approx(0.4)
+    assert ap["rho_C"] == pytest.approx(1.0)
+    # one confidence for every image puts nothing in order
+    flat = confidence_ap(ts, e_R, e_C, np.ones(n), np.ones(n), EvalConfig())
+    assert np.isnan(flat["rho_R"]) and np.isnan(flat["rho_C"])

@@ -25,8 +25,8 @@ from vpdr.testsets.pascal3d import nearest_pascal3d_cameras
 REPO = Path(__file__).resolve().parents[2]
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
 EVALUATE = {"testset_size": [96, 128]}  # the synthetic crops' size: the same pixels reach the networks
-SCORES = ("e_R", "e_C", "e_R_rel", "e_T_rel", "AP_eR", "AP_eC", "AVP_4", "AVP_8", "AVP_16", "AVP_24", "n_images",
-          "s_G")
+SCORES = ("e_R", "e_C", "e_R_rel", "e_T_rel", "AP_eR", "AP_eC", "accurate_R", "accurate_C", "AVP_4", "AVP_8",
+          "AVP_16", "AVP_24", "n_images", "s_G")
 
 
 def _add_bad_records(folder: Path) -> list[str]:

@@ -5,14 +5,17 @@ writes them as CSV. The checks are the orderings the paper reports (tables 1-3, 
 class and test set:
 
 - pose (table 1): VpDR-Net has lower e_R and lower e_C than "VPNet + aligned";
-- ablation (table 3): each of NoProb, NoDepth, NoAug has higher e_R than the full model;
+- confidence (table 1's AP columns): VpDR-Net's sigma_R / sigma_T rank its answers, i.e. its AP_eR /
+  AP_eC is above the share of accurate answers (``accurate_R`` / ``accurate_C``, what a random
+  ranking reaches on average), so that AP is not read for accuracy alone;
+- ablation (table 3): each of NoProb, NoDepth, NoAug has higher e_R and e_C and lower AP_eR and
+  AP_eC than the full model (NoProb ranked by random scores, as the paper scores it);
 - completion (tables 2, A): VpDR-Net has higher mVIoU and lower mD_pcl than retrieval;
 - depth (figure 4): over the most confident ``depth_fraction`` of the pixels, VpDR-Net's RMS
   error is below BerHu-Net's and below its own with random confidences (VpDR-Net-Rand).
 
-Not checked: whether the confidences rank accuracy. NoProb's AP (random confidences) is its own
-fraction of accurate predictions, not the full model's, so the tables cannot tell it; depth's
-random-confidence rows (VpDR-Net-Rand) can, and are checked.
+An ablation's AP mixes how accurate it is with how well it ranks (NoProb's is its own share of
+accurate answers on average); the confidence check above is the one that asks for ranking alone.
 
 A check whose rows are missing (a method not run) is reported as ``missing``, not as a failure.
 
@@ -74,15 +77,25 @@ def check_claims(tables_dir, depth_fraction: float = 0.1) -> list[dict]:
                                  _value(pos, "VpDR-Net", col, **{"class": c, "test_set": s}),
                                  _value(pos, "VPNet + aligned", col, **{"class": c, "test_set": s}),
                                  True, "VpDR-Net", "VPNet + aligned", col))
+            for ap, share in (("AP_eR", "accurate_R"), ("AP_eC", "accurate_C")):
+                if share in pos:  # tables written before the shares were recorded have no such check
+                    rows.append(_row("VpDR-Net's confidence ranks its answers", c, s,
+                                     _value(pos, "VpDR-Net", ap, **{"class": c, "test_set": s}),
+                                     _value(pos, "VpDR-Net", share, **{"class": c, "test_set": s}),
+                                     False, "VpDR-Net", "random ranking", ap))
     if (d / "ablation.csv").exists():
         abl = pd.read_csv(d / "ablation.csv")
         for (c, s), _ in abl.groupby(["class", "test_set"]):
             w = {"class": c, "test_set": s}
-            full = _value(abl, "VpDR-Net", "e_R", **w)
-            for a in ABLATIONS:
-                # the claim is about the ablation being worse: the full model is the "baseline" to beat
-                rows.append(_row(f"{a} is worse than the full model", c, s, _value(abl, f"VpDR-Net-{a}", "e_R", **w),
-                                 full, False, f"VpDR-Net-{a}", "VpDR-Net", "e_R"))
+            for col, lower in (("e_R", True), ("e_C", True), ("AP_eR", False), ("AP_eC", False)):
+                if col not in abl:
+                    continue
+                full = _value(abl, "VpDR-Net", col, **w)
+                for a in ABLATIONS:
+                    # the claim is about the ablation being worse: the full model is the "baseline" to beat
+                    rows.append(_row(f"{a} is worse than the full model", c, s,
+                                     _value(abl, f"VpDR-Net-{a}", col, **w), full, not lower, f"VpDR-Net-{a}",
+                                     "VpDR-Net", col))
     if (d / "completion.csv").exists():
         com = pd.read_csv(d / "completion.csv")
         for (c, s), _ in com.groupby(["class", "test_set"]):

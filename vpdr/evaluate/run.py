@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.stats import spearmanr
 
 from vpdr.baselines.berhu import mc_dropout_depth
 from vpdr.baselines.retrieval import ExemplarIndex
@@ -87,12 +88,24 @@ def confidence_ap(ts: TestSet, e_R, e_C, conf_R, conf_C, cfg: EvalConfig) -> dic
     ``conf_R`` / ``conf_C`` (N,), "accurate" being e_R < ``cfg.ap_rotation_deg`` and e_C <
     ``cfg.ap_centre`` x the median true camera distance; ``e_R``, ``e_C``: (ts.test.sum(),) as from
     :func:`absolute_errors`. Returns ``AP_eR``, ``AP_eC`` and ``accurate_R``, ``accurate_C``: the
-    shares of accurate images, what a random ranking reaches on average."""
+    shares of accurate images, what a random ranking reaches on average; ``rho_R``, ``rho_C``: the
+    Spearman correlation of the confidence with minus the error, 1 when the confidences put the
+    errors in order, 0 on average for random ones. AP only sees which side of the threshold an
+    answer is on, and where nearly every answer is accurate it has no room left; rho has."""
     t = ts.test
     acc_R = np.asarray(e_R) < cfg.ap_rotation_deg
     acc_C = np.asarray(e_C) < cfg.ap_centre * median_camera_distance(ts.R[t], ts.T[t])
     return {"AP_eR": average_precision(conf_R[t], acc_R), "AP_eC": average_precision(conf_C[t], acc_C),
-            "accurate_R": float(acc_R.mean()), "accurate_C": float(acc_C.mean())}
+            "accurate_R": float(acc_R.mean()), "accurate_C": float(acc_C.mean()),
+            "rho_R": _rank_correlation(conf_R[t], -np.asarray(e_R)),
+            "rho_C": _rank_correlation(conf_C[t], -np.asarray(e_C))}
+
+
+def _rank_correlation(a, b) -> float:
+    """Spearman's rho of two (N,) arrays; NaN where either is constant (no order to compare)."""
+    if len(a) < 2 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return float("nan")
+    return float(spearmanr(a, b).statistic)
 
 
 def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfig) -> dict:
@@ -108,7 +121,7 @@ def pose_metrics(ts: TestSet, R, T, conf_R, conf_C, metric: bool, cfg: EvalConfi
     return {
         "e_R": float(np.median(e_R)), "e_C": float(np.median(e_C)),
         "e_R_rel": float(np.median(e_Rr)), "e_T_rel": float(np.median(e_Tr)),
-        "AP_eR": ap["AP_eR"], "AP_eC": ap["AP_eC"],
+        "AP_eR": ap["AP_eR"], "AP_eC": ap["AP_eC"], "accurate_R": ap["accurate_R"], "accurate_C": ap["accurate_C"],
         **{f"AVP_{n}": average_viewpoint_precision(conf_R[t], az_gt, az_pred, n) for n in AVP_BINS},
         "n_images": int(t.sum()), "s_G": float(tg.s_G),
     }

@@ -8,10 +8,12 @@ from pathlib import Path
 import pandas as pd
 
 AVP_COLUMNS = ["AVP_4", "AVP_8", "AVP_16", "AVP_24"]  # vpdr.metrics.pose.AVP_BINS
+# accurate_R / accurate_C: the shares of accurate answers behind AP_eR / AP_eC, what a random
+# ranking reaches on average (vpdr.evaluate.run.confidence_ap)
 POSEST_COLUMNS = ["class", "test_set", "supervision", "method", "e_R", "e_C", "e_R_rel", "e_T_rel",
-                  "AP_eR", "AP_eC", *AVP_COLUMNS, "n_images"]
+                  "AP_eR", "AP_eC", "accurate_R", "accurate_C", *AVP_COLUMNS, "n_images"]
 ABLATION_COLUMNS = ["class", "test_set", "method", "e_R", "e_C", "e_R_rel", "e_T_rel", "AP_eR", "AP_eC",
-                    *AVP_COLUMNS, "n_images"]
+                    "accurate_R", "accurate_C", *AVP_COLUMNS, "n_images"]
 COMPLETION_COLUMNS = ["class", "test_set", "method", "mVIoU", "mD_pcl", "n_images"]
 DEPTH_COLUMNS = ["class", "method", "ranking", "fraction", "rms"]
 

@@ -4,6 +4,8 @@ evaluation -- and numbers against ground truth at the end."""
 import pandas as pd
 import pytest
 
+from vpdr.evaluate.claims import check_claims
+
 # `toy_run` (tests/workflow/conftest.py): the whole toy DAG, run once per test session.
 
 
@@ -22,6 +24,15 @@ def test_every_table_is_produced(toy_run):
     depth = pd.read_csv(t / "depth.csv")
     assert {"VpDR-Net", "BerHu-Net"} <= set(depth["method"]) and set(depth["class"]) == {"chair"}
     assert (toy_run / "results" / "figures" / "depth_rms.png").stat().st_size > 1000
+    # the claims read these tables: every ordering judged (none missing) for VpDR-Net's rows
+    assert posest[["accurate_R", "accurate_C"]].stack().between(0, 1).all()
+    rows = check_claims(t)
+    judged = {(r["claim"], r["class"], r["test_set"], r["metric"]) for r in rows if r["verdict"] != "missing"}
+    for cls in ("car", "chair"):
+        for ts in ("single-image", "heldout-sequences"):
+            for m in ("AP_eR", "AP_eC"):
+                assert ("VpDR-Net's confidence ranks its answers", cls, ts, m) in judged
+                assert ("NoProb is worse than the full model", cls, ts, m) in judged
 
 
 @pytest.mark.slow

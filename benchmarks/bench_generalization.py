@@ -50,9 +50,10 @@ training views were):
   with nothing of the fit in it;
 - ``single_image_AP_eR``, ``single_image_AP_eC``: do the confidences rank the single images? AP
   (the posest table's: "accurate" is e_R < 30 deg, e_C < 0.25 x the median camera distance) with the
-  images ranked by ``confidence``: ``sigma`` (VpDR-Net's -sigma_R / -sigma_T), ``random`` (seeded
-  uniform scores: the paper's NoProb rows, whose sigma heads were never trained; read from the
-  checkpoint's ``prob``, or ``--vpdr-confidence``) or ``bins`` (VPNet's arg-max bin probability);
+  images ranked by ``confidence``: ``sigma`` (VpDR-Net's -sigma_R / -sigma_T), ``random`` (uniform
+  scores seeded by ``--seed`` and the checkpoint's run seed: the paper's NoProb rows, whose sigma
+  heads were never trained; read from the checkpoint's ``prob``, or ``--vpdr-confidence``) or
+  ``bins`` (VPNet's arg-max bin probability);
   ``single_image_accurate_R`` / ``_C`` the share of accurate images, what random scores reach on
   average (AP above it is the ranking's own); ``validation_AP_eR`` (``_eC``, ``validation_accurate_*``)
   the same on the validation images (twice as many scored); ``single_image_rho_R`` (``_C``,
@@ -246,8 +247,11 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         R, T, conf_R, conf_T = predict_with_confidence(method, model, single.images, single.K)
         e_single, e_C_single, _ = absolute_errors(single, R, T, metric)
         kind = confidence_kind(method, ck, vpdr_confidence)
+        # random scores drawn per training run: one draw shared by every run seed would make the
+        # seeds' comparisons of AP and rho rest on that one draw
+        run_seed = int(ck.get("seed", 0)) if ck is not None else 0
         if kind == "random":
-            conf_R = conf_T = np.random.default_rng(seed).uniform(size=len(R))
+            conf_R = conf_T = np.random.default_rng([seed, run_seed, 0]).uniform(size=len(R))
         ap_single = confidence_ap(single, e_single, e_C_single, conf_R, conf_T, ap_cfg)
         Rh, Th = predict(method, model, ts_held.images, ts_held.K)
         e_held = absolute_errors(ts_held, Rh, Th, metric)[0]
@@ -261,7 +265,7 @@ def category_rows(workdir: Path, category: str, setting: str, frames: int, seed:
         Rv, Tv, conf_Rv, conf_Tv = predict_with_confidence(method, model, val.images, val.K)
         e_val, e_C_val, _ = absolute_errors(val, Rv, Tv, metric)
         if kind == "random":
-            conf_Rv = conf_Tv = np.random.default_rng(seed + 1).uniform(size=len(Rv))
+            conf_Rv = conf_Tv = np.random.default_rng([seed, run_seed, 1]).uniform(size=len(Rv))
         ap_val = confidence_ap(val, e_val, e_C_val, conf_Rv, conf_Tv, ap_cfg)
         tg_val = fit_global_similarity(val.R, val.T, Rv, Tv, with_scale=not metric)
         e_val_fit = absolute_pose_errors(single.R, single.T, R, T, tg_val)[0]

@@ -610,3 +610,31 @@ for s in 5 6 7; do asym_ablations $s; done
 for s in 0 1 2 3 4; do asym_score $s; done
 .venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_car_asym_ablation_ \
     --category car --out "${REC}ablation_seeds_car_asym.csv"
+# 30. the confidences' rank correlation with the errors (the bench's *_rho_* columns) for the 32 runs of
+#     steps 27-29, NoProb's random scores now drawn per run seed (recorded: the rho and AP columns merged into
+#     the rows; the other columns agree to 3e-5 deg), compared over the eight seeds as a family of its own;
+#     VPNet (+ aligned, supervised) on the 60 videos of step 27, and with run seed 1 on the 30 videos'
+#     oracle stores and reconstructions (same alignment, same frames)
+for s in 0 1 2 3 4 5 6 7; do asym_score $s; done
+.venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_car_asym_ablation_ \
+    --category car --out "${REC}ablation_seeds_car_asym.csv"
+.venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_car_asym_ablation_ \
+    --category car --metrics rank --out "${REC}ablation_seeds_car_asym_rank.csv"
+VPT=(results/models/car/vpnet_aligned/model.pt results/models/car/vpnet_supervised/model.pt)
+"${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "$ROOT/$RUNS/seq60.yaml" "${VP[@]}" \
+    --rerun-triggers mtime --directory "$RUNS/car_asym_seq60" "${VPT[@]}"
+python_bench --workdir "$RUNS/car_asym_seq60" --setting no_scene_cues_car_asym_seq60 --methods vpnet_aligned vpnet_supervised
+.venv/bin/python benchmarks/bench_alignment.py --workdir "$RUNS/car_asym_seq60" --categories car \
+    --out "${REC}alignment_car_asym_seq60.csv"
+for src in car_asym car_asym_recon; do
+    mkdir -p "$RUNS/${src}_vpnet_seed1/results"
+    cp -al "$RUNS/$src/resources" "$RUNS/${src}_vpnet_seed1/"
+    for d in stores oracle_clouds clouds reconstruction frames alignment; do
+        [ -e "$RUNS/$src/results/$d" ] && cp -al "$RUNS/$src/results/$d" "$RUNS/${src}_vpnet_seed1/results/"
+    done
+    O=(); [ $src = car_asym_recon ] && O=("$ROOT/$RUNS/recon_full.yaml")
+    "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "${O[@]}" "${VP[@]}" --config seed=1 \
+        --allowed-rules train_vpnet --rerun-triggers mtime --directory "$RUNS/${src}_vpnet_seed1" -- "${VPT[@]}"
+    python_bench --workdir "$RUNS/${src}_vpnet_seed1" --setting "no_scene_cues_${src}_vpnet_seed1" \
+        --methods vpnet_aligned vpnet_supervised --n-train 30 --metric 0
+done

@@ -638,3 +638,27 @@ for src in car_asym car_asym_recon; do
     python_bench --workdir "$RUNS/${src}_vpnet_seed1" --setting "no_scene_cues_${src}_vpnet_seed1" \
         --methods vpnet_aligned vpnet_supervised --n-train 30 --metric 0
 done
+# 31. step 21's chair ablations trained again (run seeds 0 and 1, one thread each, two at a time, on step
+#     17's data rendered again from the same configs) and scored with the confidence columns (AP, rho;
+#     NoProb by random scores); the runs do not reproduce step 21's (another float path), so they are
+#     recorded as runs of their own, and compared over their two seeds
+for s in 0 1; do
+    for v in full full_noprob full_nodepth noaug; do
+        case $v in
+            full) SET=("${FULL[@]}") ;;
+            full_noprob) SET=("${FULL[@]}" train.prob=false) ;;
+            full_nodepth) SET=("${FULL[@]}" model.depth_branch=false) ;;
+            noaug) SET=("${BASE[@]}" augment.enabled=false "${NOBG[@]}") ;;
+        esac
+        OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" \
+            --category chair --steps 2000 --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" \
+            "$RUNS/chairs.yaml" --out "${REC}stage1_levers.csv" --append --set "${SET[@]}" --seed $s \
+            --setting "chair_rerun_${v}_seed$s"
+        python_chair --setting "no_scene_cues_chair_rerun_ablation_${v}_seed$s" --methods vpdr \
+            --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_rerun_${v}_seed$s/stage1.pt"
+    done
+done
+.venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_chair_rerun_ablation_ \
+    --category chair --out "${REC}ablation_seeds_chair_rerun.csv"
+.venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_chair_rerun_ablation_ \
+    --category chair --metrics rank --out "${REC}ablation_seeds_chair_rerun_rank.csv"

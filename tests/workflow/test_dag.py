@@ -28,11 +28,18 @@ def test_every_table_is_produced(toy_run):
     assert posest[["accurate_R", "accurate_C"]].stack().between(0, 1).all()
     rows = check_claims(t)
     judged = {(r["claim"], r["class"], r["test_set"], r["metric"]) for r in rows if r["verdict"] != "missing"}
+    ranks = {(r["class"], r["test_set"], r["metric"]): r for r in rows
+             if r["claim"] == "VpDR-Net's confidence ranks its answers"}
     for cls in ("car", "chair"):
         for ts in ("single-image", "heldout-sequences"):
-            for m in ("AP_eR", "AP_eC"):
+            ours = posest[(posest["class"] == cls) & (posest["test_set"] == ts) & (posest["method"] == "VpDR-Net")]
+            for m, share in (("AP_eR", "accurate_R"), ("AP_eC", "accurate_C")):
                 assert ("VpDR-Net's confidence ranks its answers", cls, ts, m) in judged
                 assert ("NoProb is worse than the full model", cls, ts, m) in judged
+                # the check compares the table's own AP with its own share of accurate answers
+                r = ranks[(cls, ts, m)]
+                assert (r["value"], r["baseline_value"]) == (ours[m].item(), ours[share].item())
+                assert r["verdict"] == ("holds" if ours[m].item() > ours[share].item() else "fails")
 
 
 @pytest.mark.slow

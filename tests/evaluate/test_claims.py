@@ -49,12 +49,36 @@ def test_each_ordering_is_judged_from_the_numbers(tmp_path):
     assert v[(depth, "rms", "VpDR-Net", "VpDR-Net-Rand")] == "fails"
 
 
+def test_equal_numbers_are_a_tie_not_a_failure(tmp_path, capsys):
+    # no answer accurate: AP and the share of accurate answers are both 0, and NoProb's e_R equals
+    # the full model's; neither side of either ordering is shown
+    p = {"class": "car", "test_set": "single-image"}
+    _write(tmp_path, "posest.csv", [{**p, "method": "VpDR-Net", "e_R": 150.0, "e_C": 2.0, "AP_eR": 0.0,
+                                     "AP_eC": 0.1, "accurate_R": 0.0, "accurate_C": 0.05}])
+    _write(tmp_path, "ablation.csv", [{**p, "method": "VpDR-Net", "e_R": 150.0},
+                                      {**p, "method": "VpDR-Net-NoProb", "e_R": 150.0}])
+    v = {(r["claim"], r["metric"], r["method"]): r["verdict"] for r in check_claims(tmp_path)}
+    assert v[("VpDR-Net's confidence ranks its answers", "AP_eR", "VpDR-Net")] == "tie"
+    assert v[("VpDR-Net's confidence ranks its answers", "AP_eC", "VpDR-Net")] == "holds"
+    assert v[("NoProb is worse than the full model", "e_R", "VpDR-Net-NoProb")] == "tie"
+    assert main([str(tmp_path)]) == 0
+    assert "1 hold, 0 fail, 2 tied" in capsys.readouterr().out
+    # over runs a tie is a difference of 0 on that run, not a missing number
+    for k, e in enumerate((150.0, 151.0, 152.0)):
+        d = tmp_path / f"run{k}"
+        d.mkdir()
+        _write(d, "ablation.csv", [{**p, "method": "VpDR-Net", "e_R": e},
+                                   {**p, "method": "VpDR-Net-NoProb", "e_R": e + (0.0 if k == 0 else 1.0)}])
+    r = check_claims_over_seeds([tmp_path / f"run{k}" for k in range(3)])[0]
+    assert r["n_runs"] == 3 and r["n_holds"] == 2 and r["mean_diff"] == pytest.approx(2 / 3)
+
+
 def test_cli_writes_the_checks_and_rejects_a_missing_folder(tmp_path, capsys):
     _tables(tmp_path)
     assert main([str(tmp_path), "--out", str(tmp_path / "claims.csv")]) == 0
     out = pd.read_csv(tmp_path / "claims.csv")
     assert len(out) == 14 and set(out["verdict"]) == {"holds", "fails", "missing"}
-    assert "8 hold, 4 fail, 2 missing" in capsys.readouterr().out
+    assert "8 hold, 4 fail, 0 tied, 2 missing" in capsys.readouterr().out
     assert main([str(tmp_path / "nope")]) == 2
     assert "not a folder" in capsys.readouterr().err
 

@@ -39,7 +39,8 @@ def test_every_table_is_produced(toy_run):
                 # the check compares the table's own AP with its own share of accurate answers
                 r = ranks[(cls, ts, m)]
                 assert (r["value"], r["baseline_value"]) == (ours[m].item(), ours[share].item())
-                assert r["verdict"] == ("holds" if ours[m].item() > ours[share].item() else "fails")
+                a, b = ours[m].item(), ours[share].item()
+                assert r["verdict"] == ("holds" if a > b else "tie" if a == b else "fails")
 
 
 @pytest.mark.slow

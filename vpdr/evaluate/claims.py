@@ -17,7 +17,9 @@ class and test set:
 An ablation's AP mixes how accurate it is with how well it ranks (NoProb's is its own share of
 accurate answers on average); the confidence check above is the one that asks for ranking alone.
 
-A check whose rows are missing (a method not run) is reported as ``missing``, not as a failure.
+A check whose rows are missing (a method not run) is reported as ``missing``, not as a failure, and
+one whose two numbers are equal as ``tie`` (e.g. both APs 0 where no answer is accurate): neither
+side of the ordering is shown, so it is not counted as a failure either.
 
 One run is one draw of the training seed, and two seeds of one setting can differ by as much as
 the ablations do. Given several runs' tables (the same config with ``--config seed=N``, each in its
@@ -52,6 +54,8 @@ def _row(claim: str, cls: str, test_set: str, ours: float, other: float, lower_i
          ours_name: str, other_name: str, metric: str) -> dict:
     if pd.isna(ours) or pd.isna(other):
         verdict = "missing"
+    elif ours == other:
+        verdict = "tie"
     else:
         verdict = "holds" if (ours < other if lower_is_better else ours > other) else "fails"
     return {"claim": claim, "class": cls, "test_set": test_set, "metric": metric, "method": ours_name,
@@ -65,7 +69,7 @@ def check_claims(tables_dir, depth_fraction: float = 0.1) -> list[dict]:
     Returns:
         rows: claim, class, test_set, metric, method, value, baseline, baseline_value,
         lower_is_better (of ``value``: the claim holds when it is below ``baseline_value``), verdict
-        (``holds`` / ``fails`` / ``missing``). Tables that are absent give no rows.
+        (``holds`` / ``fails`` / ``tie`` / ``missing``). Tables that are absent give no rows.
     """
     d = Path(tables_dir)
     rows: list[dict] = []
@@ -143,7 +147,7 @@ def check_claims_over_seeds(tables_dirs, depth_fraction: float = 0.1, level: flo
             if key not in vals:
                 keys.append(key)
                 vals[key] = ({}, {}, bool(r["lower_is_better"]))
-            if r["verdict"] != "missing":
+            if r["verdict"] != "missing":  # a tie is a difference of 0 on that run
                 vals[key][0][k], vals[key][1][k] = r["value"], r["baseline_value"]
     out = []
     for key in keys:
@@ -184,9 +188,11 @@ def main(argv=None) -> int:
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         pd.DataFrame(rows).to_csv(a.out, index=False)
-    verdicts = ("holds", "fails", "missing") if len(a.tables) == 1 else ("holds", "fails", "not told apart", "missing")
+    one = len(a.tables) == 1
+    verdicts = ("holds", "fails", "tie", "missing") if one else ("holds", "fails", "not told apart", "missing")
     n = {v: sum(r["verdict"] == v for r in rows) for v in verdicts}
-    print(", ".join(f"{n[v]} {'hold' if v == 'holds' else 'fail' if v == 'fails' else v}" for v in verdicts))
+    names = {"holds": "hold", "fails": "fail", "tie": "tied"}
+    print(", ".join(f"{n[v]} {names.get(v, v)}" for v in verdicts))
     return 0
 
 

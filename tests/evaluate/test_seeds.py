@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from vpdr.evaluate.seeds import compare_over_seeds
+from vpdr.evaluate.seeds import compare_over_seeds, compare_runs
 
 
 def test_paired_interval_matches_the_t_formula():
@@ -48,3 +48,24 @@ def test_unpaired_seeds_and_no_spread():
     assert (c["diff_lo"], c["diff_hi"], c["verdict"], c["p_worse"]) == (2.0, 2.0, "worse", 0.0)
     # Welch still compares the two groups: means 13 and 11, each sd sqrt(2): t = 2 / sqrt(2) on 2 df
     assert c["p_worse_welch"] == pytest.approx(stats.t.sf(np.sqrt(2), 2), rel=1e-6)
+
+
+def test_unpaired_runs_match_welchs_formula():
+    # variant runs 9, 10, 11, 12 (mean 10.5, var 5/3), reference 6, 8 (mean 7, var 2)
+    a, b = [9.0, 10.0, 11.0, 12.0], [6.0, 8.0]
+    se = np.sqrt(5 / 3 / 4 + 2 / 2)
+    # Welch-Satterthwaite degrees of freedom
+    df = se**4 / ((5 / 3 / 4) ** 2 / 3 + (2 / 2) ** 2 / 1)
+    c = compare_runs(a, b)
+    half = stats.t.ppf(0.95, df) * se
+    assert (c["n_variant"], c["n_reference"]) == (4, 2) and c["mean_diff"] == pytest.approx(3.5)
+    assert (c["diff_lo"], c["diff_hi"]) == pytest.approx((3.5 - half, 3.5 + half), rel=1e-9)
+    assert c["p_worse"] == pytest.approx(stats.t.sf(3.5 / se, df), rel=1e-9)
+    assert c["p_better"] == pytest.approx(1 - c["p_worse"], rel=1e-9)
+    # the interval (-0.11, 7.11) just reaches zero: two reference runs are too few to tell 3.5 deg apart
+    assert c["diff_lo"] < 0 < c["diff_hi"] and c["verdict"] == "not told apart"
+    # a score: the variant's lower values are worse; overlapping runs are not told apart
+    c = compare_runs([0.5, 0.55, 0.52], [0.9, 0.92, 0.88], lower_is_better=False)
+    assert c["verdict"] == "worse" and c["p_worse"] < 0.01
+    assert compare_runs([9.0, 11.0, 10.0], [10.5, 9.5, 10.2])["verdict"] == "not told apart"
+    assert compare_runs([9.0], [10.0, 11.0])["verdict"] == "too few runs"

@@ -71,3 +71,49 @@ def compare_over_seeds(variant: dict[int, float], reference: dict[int, float], l
         verdict = "not told apart"
     return {**out, "diff_lo": lo, "diff_hi": hi, "p_worse": p_paired, "p_worse_welch": p_welch,
             "verdict": verdict}
+
+
+def compare_runs(variant: list[float], reference: list[float], lower_is_better: bool = True,
+                 level: float = 0.90) -> dict:
+    """One metric of two methods' independent training runs (unpaired, Welch).
+
+    Two methods (VpDR-Net and VPNet + aligned) trained with the same seed share the data but not the
+    draws made from it (other samplers, other networks), so their runs are not paired; each method's
+    runs are a sample of its own and their counts may differ.
+
+    Args:
+        variant, reference: one metric value per run (e.g. median single-image e_R in degrees); at
+            least two runs of each are needed for an interval.
+        lower_is_better: True for errors, False for scores.
+        level: two-sided level of Welch's interval on the difference of the means.
+
+    Returns:
+        dict: ``n_variant`` / ``n_reference`` (runs), ``variant_mean`` / ``reference_mean``,
+        ``mean_diff`` (variant - reference, in the metric's units), ``diff_lo`` / ``diff_hi`` (Welch's
+        interval), ``p_worse`` (one-sided Welch test that the variant is worse), ``p_better`` (that it
+        is better) and ``verdict``: ``worse`` / ``better`` when the interval excludes zero on that
+        side, else ``not told apart`` (``too few runs`` below two of either).
+    """
+    a = np.asarray(variant, float)
+    b = np.asarray(reference, float)
+    out = {"n_variant": len(a), "n_reference": len(b),
+           "variant_mean": float(a.mean()) if len(a) else float("nan"),
+           "reference_mean": float(b.mean()) if len(b) else float("nan")}
+    out["mean_diff"] = out["variant_mean"] - out["reference_mean"]
+    if len(a) < 2 or len(b) < 2:
+        return {**out, "diff_lo": float("nan"), "diff_hi": float("nan"), "p_worse": float("nan"),
+                "p_better": float("nan"), "verdict": "too few runs"}
+    sign = 1.0 if lower_is_better else -1.0  # > 0: the variant is worse
+    res = stats.ttest_ind(a, b, equal_var=False)
+    ci = res.confidence_interval(confidence_level=level)
+    lo, hi = float(ci.low), float(ci.high)
+    worse, better = ("greater", "less") if lower_is_better else ("less", "greater")
+    p_worse = float(stats.ttest_ind(a, b, equal_var=False, alternative=worse).pvalue)
+    p_better = float(stats.ttest_ind(a, b, equal_var=False, alternative=better).pvalue)
+    if sign * lo > 0 and sign * hi > 0:
+        verdict = "worse"
+    elif sign * lo < 0 and sign * hi < 0:
+        verdict = "better"
+    else:
+        verdict = "not told apart"
+    return {**out, "diff_lo": lo, "diff_hi": hi, "p_worse": p_worse, "p_better": p_better, "verdict": verdict}

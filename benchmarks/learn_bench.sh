@@ -662,3 +662,18 @@ done
     --category chair --out "${REC}ablation_seeds_chair_rerun.csv"
 .venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_chair_rerun_ablation_ \
     --category chair --metrics rank --out "${REC}ablation_seeds_chair_rerun_rank.csv"
+# 32. VPNet + aligned with run seeds 2, 3 and 4 on the front / back-distinct cars' 30 oracle-store videos
+#     (step 30's setup: the same stores, alignment and frames), and VpDR-Net's eight plain runs (step 29's
+#     full ablation rows) against VPNet + aligned's five (unpaired, Welch)
+for s in 2 3 4; do
+    mkdir -p "$RUNS/car_asym_vpnet_seed$s/results"
+    cp -al "$RUNS/car_asym/resources" "$RUNS/car_asym_vpnet_seed$s/"
+    for d in stores oracle_clouds alignment; do cp -al "$RUNS/car_asym/results/$d" "$RUNS/car_asym_vpnet_seed$s/results/"; done
+    "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/asym.yaml" "${VP[@]}" --config seed=$s \
+        --allowed-rules train_vpnet --rerun-triggers mtime --directory "$RUNS/car_asym_vpnet_seed$s" -- "${VPT[0]}"
+    python_bench --workdir "$RUNS/car_asym_vpnet_seed$s" --setting "no_scene_cues_car_asym_vpnet_seed$s" \
+        --methods vpnet_aligned --n-train 30 --metric 0
+done
+.venv/bin/python benchmarks/bench_method_seeds.py --rows "$OUT" --category car \
+    --vpdr no_scene_cues_car_asym_ablation_full_seed{0,1,2,3,4,5,6,7} \
+    --baseline no_scene_cues_car_asym no_scene_cues_car_asym_vpnet_seed{1,2,3,4} --out "${REC}method_seeds_car_asym.csv"

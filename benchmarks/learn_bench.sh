@@ -491,11 +491,11 @@ for run in res96_seed1 seq60_seed1 first30 first30_seed1; do
         --checkpoint "$RUNS/car_$run/results/models/car/vpdr/stage1.pt" --out "${REC}fold.csv" --append
 done
 SEEDS=(0 1817441348 993632895 1 1189033389 1596810411)  # vpdr.train.stage1.restart_seeds(0 and 1, 3)
-FULL=("$ROOT/config.yaml" "$ROOT/config/learn.yaml" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/full_oracle.yaml")
-.venv/bin/python benchmarks/bench_plateau.py --workdir "$RUNS/car_res96" --setting car_full --configfile "${FULL[@]}" \
+FULL_CFG=("$ROOT/config.yaml" "$ROOT/config/learn.yaml" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/full_oracle.yaml")
+.venv/bin/python benchmarks/bench_plateau.py --workdir "$RUNS/car_res96" --setting car_full --configfile "${FULL_CFG[@]}" \
     --seeds "${SEEDS[@]}" --threads 1 --out "${REC}plateau.csv" --append
 .venv/bin/python benchmarks/bench_plateau.py --workdir "$RUNS/car_res96" --setting car_full_far_pairs50 \
-    --configfile "${FULL[@]}" --set train.far_pairs=0.5 --seeds "${SEEDS[@]}" --threads 1 --out "${REC}plateau.csv" --append
+    --configfile "${FULL_CFG[@]}" --set train.far_pairs=0.5 --seeds "${SEEDS[@]}" --threads 1 --out "${REC}plateau.csv" --append
 cat > "$RUNS/asym.yaml" <<'YAML'
 synth:
   shape_ranges: {cabin_offset: [-0.18, -0.10], windscreen_slant: [0.28, 0.38], rear_slant: [0.03, 0.12],
@@ -677,3 +677,34 @@ done
 .venv/bin/python benchmarks/bench_method_seeds.py --rows "$OUT" --category car \
     --vpdr no_scene_cues_car_asym_ablation_full_seed{0,1,2,3,4,5,6,7} \
     --baseline no_scene_cues_car_asym no_scene_cues_car_asym_vpnet_seed{1,2,3,4} --out "${REC}method_seeds_car_asym.csv"
+#     chairs (step 31's data): VPNet + aligned (step 18's settings, one alignment for every seed) with run
+#     seeds 0-4, VpDR-Net's full setting as plain runs with seeds 2-5 beside step 31's 0 and 1, and the two
+#     compared over their runs: all six, and the five that fit (seed 3's training frames stay at 36 deg)
+for s in 0 1 2 3 4; do
+    mkdir -p "$RUNS/no_scene_cues_chair_vpnet_seed$s/results"
+    cp -al "$RUNS/no_scene_cues_chair/resources" "$RUNS/no_scene_cues_chair_vpnet_seed$s/"
+    for d in stores oracle_clouds; do
+        cp -al "$RUNS/no_scene_cues_chair/results/$d" "$RUNS/no_scene_cues_chair_vpnet_seed$s/results/"
+    done
+    [ $s -gt 0 ] && cp -al "$RUNS/no_scene_cues_chair_vpnet_seed0/results/alignment" "$RUNS/no_scene_cues_chair_vpnet_seed$s/results/"
+    "${SMK[@]}" "$ROOT/$RUNS/no_scene_cues.yaml" "$ROOT/$RUNS/chairs.yaml" "${VP[@]}" --config seed=$s \
+        --allowed-rules align_sequences train_vpnet --rerun-triggers mtime \
+        --directory "$RUNS/no_scene_cues_chair_vpnet_seed$s" -- results/models/chair/vpnet_aligned/model.pt
+    .venv/bin/python benchmarks/bench_generalization.py --categories chair --out "$OUT" --append \
+        --workdir "$RUNS/no_scene_cues_chair_vpnet_seed$s" --setting "no_scene_cues_chair_rerun_vpnet_seed$s" \
+        --methods vpnet_aligned --n-train 30 --metric 1
+done
+for s in 2 3 4 5; do
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" \
+        --category chair --steps 2000 --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" \
+        "$RUNS/chairs.yaml" --out "${REC}stage1_levers.csv" --append --set "${FULL[@]}" --seed $s \
+        --setting "chair_rerun_full_seed$s"
+    python_chair --setting "no_scene_cues_chair_rerun_ablation_full_seed$s" --methods vpdr \
+        --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_rerun_full_seed$s/stage1.pt"
+done
+V=no_scene_cues_chair_rerun_ablation_full_seed
+B=no_scene_cues_chair_rerun_vpnet_seed
+.venv/bin/python benchmarks/bench_method_seeds.py --rows "$OUT" --category chair --vpdr "$V"{0,1,2,3,4,5} \
+    --baseline "$B"{0,1,2,3,4} --out "${REC}method_seeds_chair_rerun.csv"
+.venv/bin/python benchmarks/bench_method_seeds.py --rows "$OUT" --category chair --vpdr "$V"{0,1,2,4,5} \
+    --baseline "$B"{0,1,2,3,4} --out "${REC}method_seeds_chair_rerun_fit.csv"

@@ -59,3 +59,16 @@ def write_csv(path, rows: list[dict], keys: list[str] | None = None) -> Path:
         w.writeheader()
         w.writerows(rows)
     return out
+
+
+def add_bh_q(rows: list[dict], p_key: str, q_key: str) -> None:
+    """Set ``row[q_key]`` to the Benjamini-Hochberg adjusted ``row[p_key]`` over the rows with a finite p
+    (scipy; NaN for the others): many comparisons at once give about one in twenty p < 0.05 by chance."""
+    from scipy import stats
+
+    ok = [i for i, r in enumerate(rows) if np.isfinite(r[p_key])]
+    q = stats.false_discovery_control([rows[i][p_key] for i in ok]) if ok else []
+    for r in rows:
+        r[q_key] = float("nan")
+    for i, v in zip(ok, q, strict=True):
+        rows[i][q_key] = float(v)

@@ -24,9 +24,7 @@ import re
 import sys
 from pathlib import Path
 
-import numpy as np
-from _bench import write_csv
-from scipy import stats
+from _bench import add_bh_q, write_csv
 
 from vpdr.evaluate.seeds import compare_over_seeds
 
@@ -106,14 +104,7 @@ def main(argv=None) -> int:
             c = compare_over_seeds(table[v][k], table["full"][k], lower_is_better=metrics[k], level=a.level)
             out.append({"category": a.category, "prefix": a.prefix, "ablation": name, "metric": k,
                         "lower_is_better": metrics[k], **c})
-    # many comparisons at once: about one in twenty "worse" at p < 0.05 comes by chance; q is the
-    # Benjamini-Hochberg adjusted p over this call's rows (scipy)
-    ok = [i for i, r in enumerate(out) if np.isfinite(r["p_worse"])]
-    q = stats.false_discovery_control([out[i]["p_worse"] for i in ok]) if ok else []
-    for r in out:
-        r["q_worse"] = float("nan")
-    for i, v in zip(ok, q, strict=True):
-        out[i]["q_worse"] = float(v)
+    add_bh_q(out, "p_worse", "q_worse")  # q over this call's rows
     for c in out:
         print(f"{c['ablation']:8s} {c['metric']:30s} n={c['n_seeds']} full {c['reference_mean']:6.2f} {c['ablation']} "
               f"{c['variant_mean']:6.2f} diff {c['mean_diff']:+6.2f} [{c['diff_lo']:+.2f}, {c['diff_hi']:+.2f}] "

@@ -23,9 +23,7 @@ import csv
 import sys
 from pathlib import Path
 
-import numpy as np
-from _bench import write_csv
-from scipy import stats
+from _bench import add_bh_q, write_csv
 
 from vpdr.evaluate.seeds import compare_runs
 
@@ -73,13 +71,7 @@ def main(argv=None) -> int:
         c = compare_runs(ours[k], base[k], lower_is_better=lower, level=a.level)
         out.append({"category": a.category, "method": "vpdr", "baseline": a.baseline_method, "metric": k,
                     "lower_is_better": lower, **c})
-    # several metrics at once: q is the Benjamini-Hochberg adjusted p_better over this call's rows (scipy)
-    ok = [i for i, r in enumerate(out) if np.isfinite(r["p_better"])]
-    q = stats.false_discovery_control([out[i]["p_better"] for i in ok]) if ok else []
-    for r in out:
-        r["q_better"] = float("nan")
-    for i, v in zip(ok, q, strict=True):
-        out[i]["q_better"] = float(v)
+    add_bh_q(out, "p_better", "q_better")  # q over this call's rows
     for c in out:
         print(f"{c['metric']:28s} VpDR-Net {c['variant_mean']:6.2f} (n={c['n_variant']}) {a.baseline_method} "
               f"{c['reference_mean']:6.2f} (n={c['n_reference']}) diff {c['mean_diff']:+6.2f} "

@@ -642,6 +642,15 @@ done
 #     17's data rendered again from the same configs) and scored with the confidence columns (AP, rho;
 #     NoProb by random scores); the runs do not reproduce step 21's (another float path), so they are
 #     recorded as runs of their own, and compared over their two seeds
+chair_rerun() {   # chair_rerun VARIANT SEED OVERRIDES...: one plain 2000-step stage 1 on one thread, then scored
+    local v=$1 s=$2; shift 2
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" \
+        --category chair --steps 2000 --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" \
+        "$RUNS/chairs.yaml" --out "${REC}stage1_levers.csv" --append --set "$@" --seed "$s" \
+        --setting "chair_rerun_${v}_seed$s"
+    python_chair --setting "no_scene_cues_chair_rerun_ablation_${v}_seed$s" --methods vpdr \
+        --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_rerun_${v}_seed$s/stage1.pt"
+}
 for s in 0 1; do
     for v in full full_noprob full_nodepth noaug; do
         case $v in
@@ -650,12 +659,7 @@ for s in 0 1; do
             full_nodepth) SET=("${FULL[@]}" model.depth_branch=false) ;;
             noaug) SET=("${BASE[@]}" augment.enabled=false "${NOBG[@]}") ;;
         esac
-        OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" \
-            --category chair --steps 2000 --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" \
-            "$RUNS/chairs.yaml" --out "${REC}stage1_levers.csv" --append --set "${SET[@]}" --seed $s \
-            --setting "chair_rerun_${v}_seed$s"
-        python_chair --setting "no_scene_cues_chair_rerun_ablation_${v}_seed$s" --methods vpdr \
-            --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_rerun_${v}_seed$s/stage1.pt"
+        chair_rerun $v $s "${SET[@]}"
     done
 done
 .venv/bin/python benchmarks/bench_ablation_seeds.py --rows "$OUT" --prefix no_scene_cues_chair_rerun_ablation_ \
@@ -694,14 +698,7 @@ for s in 0 1 2 3 4; do
         --workdir "$RUNS/no_scene_cues_chair_vpnet_seed$s" --setting "no_scene_cues_chair_rerun_vpnet_seed$s" \
         --methods vpnet_aligned --n-train 30 --metric 1
 done
-for s in 2 3 4 5; do
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_stage1_levers.py --workdir "$RUNS/no_scene_cues_chair" \
-        --category chair --steps 2000 --configfile config.yaml config/learn.yaml "$RUNS/no_scene_cues.yaml" \
-        "$RUNS/chairs.yaml" --out "${REC}stage1_levers.csv" --append --set "${FULL[@]}" --seed $s \
-        --setting "chair_rerun_full_seed$s"
-    python_chair --setting "no_scene_cues_chair_rerun_ablation_full_seed$s" --methods vpdr \
-        --vpdr-checkpoint "$RUNS/no_scene_cues_chair/levers/chair_rerun_full_seed$s/stage1.pt"
-done
+for s in 2 3 4 5; do chair_rerun full $s "${FULL[@]}"; done
 V=no_scene_cues_chair_rerun_ablation_full_seed
 B=no_scene_cues_chair_rerun_vpnet_seed
 .venv/bin/python benchmarks/bench_method_seeds.py --rows "$OUT" --category chair --vpdr "$V"{0,1,2,3,4,5} \

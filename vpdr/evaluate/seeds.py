@@ -63,14 +63,18 @@ def compare_over_seeds(variant: dict[int, float], reference: dict[int, float], l
     p_paired = float(stats.ttest_rel(a, b, alternative=alt).pvalue)
     ci = stats.ttest_rel(a, b).confidence_interval(confidence_level=level)
     lo, hi = float(ci.low), float(ci.high)
-    if sign * lo > 0 and sign * hi > 0:
-        verdict = "worse"
-    elif sign * lo < 0 and sign * hi < 0:
-        verdict = "better"
-    else:
-        verdict = "not told apart"
     return {**out, "diff_lo": lo, "diff_hi": hi, "p_worse": p_paired, "p_worse_welch": p_welch,
-            "verdict": verdict}
+            "verdict": _interval_verdict(lo, hi, sign)}
+
+
+def _interval_verdict(lo: float, hi: float, sign: float) -> str:
+    """``worse`` / ``better`` when the interval on (variant - reference) lies wholly on that side of
+    zero (``sign`` 1: lower is better, -1: higher is better), else ``not told apart``."""
+    if sign * lo > 0 and sign * hi > 0:
+        return "worse"
+    if sign * lo < 0 and sign * hi < 0:
+        return "better"
+    return "not told apart"
 
 
 def compare_runs(variant: list[float], reference: list[float], lower_is_better: bool = True,
@@ -110,10 +114,5 @@ def compare_runs(variant: list[float], reference: list[float], lower_is_better: 
     worse, better = ("greater", "less") if lower_is_better else ("less", "greater")
     p_worse = float(stats.ttest_ind(a, b, equal_var=False, alternative=worse).pvalue)
     p_better = float(stats.ttest_ind(a, b, equal_var=False, alternative=better).pvalue)
-    if sign * lo > 0 and sign * hi > 0:
-        verdict = "worse"
-    elif sign * lo < 0 and sign * hi < 0:
-        verdict = "better"
-    else:
-        verdict = "not told apart"
-    return {**out, "diff_lo": lo, "diff_hi": hi, "p_worse": p_worse, "p_better": p_better, "verdict": verdict}
+    return {**out, "diff_lo": lo, "diff_hi": hi, "p_worse": p_worse, "p_better": p_better,
+            "verdict": _interval_verdict(lo, hi, sign)}
